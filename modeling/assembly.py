@@ -1,0 +1,143 @@
+"""Numeric companions of the symbolic model: loop assembly, the start configuration, the
+nominal valve-task path and the geometry checks run before a model is accepted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .params import ParameterError
+
+if TYPE_CHECKING:
+    from .model import UVMSModel
+
+ASSEMBLY_TOLERANCE = 1e-13  # max |g| after Newton (m / rad)
+TASK_SAMPLES = 91
+
+
+class AssemblyError(RuntimeError):
+    """The closure g = 0 has no solution near the guess."""
+
+
+def assemble(model: UVMSModel, q_u: np.ndarray, guess: np.ndarray,
+             max_iter: int = 30) -> np.ndarray:
+    """Solve g(q_u, q_dep) = 0 for the dependent joints by Newton on G_v from ``guess``."""
+    lay = model.layout
+    q = np.array(guess, dtype=float)
+    q[lay.independent] = q_u
+    dep = lay.dependent
+    g = model.eval("closure", q)
+    for _ in range(max_iter):
+        if np.max(np.abs(g)) < ASSEMBLY_TOLERANCE:
+            return q
+        step = np.linalg.solve(model.eval("G_v", q), g)
+        # Backtracking keeps Newton from jumping to another branch of the loop.
+        for alpha in (1.0, 0.5, 0.25, 0.125, 0.0625):
+            trial = q.copy()
+            trial[dep] -= alpha * step
+            g_trial = model.eval("closure", trial)
+            if np.linalg.norm(g_trial) < np.linalg.norm(g) or alpha == 0.0625:
+                q, g = trial, g_trial
+                break
+    if np.max(np.abs(g)) < 1e3 * ASSEMBLY_TOLERANCE:
+        return q
+    raise AssemblyError(f"closure did not converge: max|g| = {np.max(np.abs(g)):.3g}")
+
+
+def start_configuration(model: UVMSModel) -> np.ndarray:
+    """Closed configuration at t = 0 with q_v at its start value.
+
+    The scene is derived from the nominal posture, so this only polishes round-off; when the
+    parameter file states the valve centre or vehicle position, it finds the closed
+    configuration nearest to the nominal posture (minimum-norm Gauss-Newton with q_v fixed).
+    """
+    lay = model.layout
+    q = model.scene.start_q_all.copy()
+    free = [i for i in range(lay.n_all) if i != lay.i_v]
+    for _ in range(30):
+        g = model.eval("closure", q)
+        if np.max(np.abs(g)) < ASSEMBLY_TOLERANCE:
+            break
+        G = model.eval("constraint_jacobian", q)[:, free]
+        q[free] -= np.linalg.lstsq(G, g, rcond=None)[0]
+    return q
+
+
+def min_velocity_direction(model: UVMSModel, q_all: np.ndarray) -> np.ndarray:
+    """dq_u/dq_v of the minimum ||q_r_dot|| solution (DESIGN.md 2.5):
+    (Gamma^T Gamma)^-1 J_f^T (J_f (Gamma^T Gamma)^-1 J_f^T)^-1."""
+    Gam = model.eval("Gamma", q_all)
+    J_f = np.atleast_2d(model.eval("J_f", q_all))
+    A = np.linalg.solve(Gam.T @ Gam, J_f.T)
+    return (A / (J_f @ A)).ravel()
+
+
+@dataclass(frozen=True)
+class TaskPath:
+    """The nominal valve turn as a geometric path, sampled in the valve angle."""
+
+    q_v: np.ndarray  # (N,)
+    q_all: np.ndarray  # (N, n_all)
+
+
+def task_path(model: UVMSModel, samples: int = TASK_SAMPLES) -> TaskPath:
+    """Integrate the minimum actuated-velocity path over the valve turn (in q_v), then
+    re-assemble every sample so each one closes the loop to ASSEMBLY_TOLERANCE."""
+    lay = model.layout
+    q0 = start_configuration(model)
+    qv0 = q0[lay.i_v]
+    qv1 = qv0 + model.params.task.valve_turn
+    state = [q0]
+
+    def rhs(qv: float, q_u: np.ndarray) -> np.ndarray:
+        q = assemble(model, q_u, state[0])
+        state[0] = q
+        return min_velocity_direction(model, q)
+
+    grid = np.linspace(qv0, qv1, samples)
+    sol = solve_ivp(rhs, (qv0, qv1), q0[lay.independent], t_eval=grid, rtol=1e-11,
+                    atol=1e-12, method="DOP853", max_step=abs(qv1 - qv0) / 60)
+    if not sol.success:
+        raise AssemblyError(f"task path integration failed: {sol.message}")
+    out = np.empty((samples, lay.n_all))
+    guess = q0
+    for k in range(samples):
+        guess = assemble(model, sol.y[:, k], guess)
+        out[k] = guess
+    return TaskPath(q_v=out[:, lay.i_v], q_all=out)
+
+
+def g_v_conditions(model: UVMSModel, path: TaskPath) -> np.ndarray:
+    return np.array([np.linalg.cond(model.eval("G_v", q)) for q in path.q_all])
+
+
+def check_geometry(model: UVMSModel) -> TaskPath:
+    """Reject parameter files whose loop cannot be followed along the valve task."""
+    src = model.params.source
+    q0 = start_configuration(model)
+    res = float(np.max(np.abs(model.eval("closure", q0))))
+    if res > 1e-9:
+        raise ParameterError([f"start_posture: loop does not close at the start posture "
+                              f"(max |g| = {res:.3g})"], src)
+    limit = model.params.task.max_G_v_condition
+    c0 = float(np.linalg.cond(model.eval("G_v", q0)))
+    if not np.isfinite(c0) or c0 > limit:
+        raise ParameterError([f"start_posture: G_v is singular or ill conditioned at the start "
+                              f"posture (cond {c0:.3g} > task.max_G_v_condition {limit:g})"], src)
+    try:
+        path = task_path(model)
+    except (AssemblyError, np.linalg.LinAlgError) as exc:
+        raise ParameterError([f"task: the valve turn cannot be followed from the start "
+                              f"posture ({exc})"], src) from None
+    conds = g_v_conditions(model, path)
+    worst = int(np.argmax(conds))
+    if not np.isfinite(conds[worst]) or conds[worst] > limit:
+        raise ParameterError([
+            f"task.max_G_v_condition: G_v reaches cond {conds[worst]:.3g} at valve angle "
+            f"{np.rad2deg(path.q_v[worst]):.1f} deg along the task (limit {limit:g}): the loop "
+            "comes close to a singular posture; change the start posture or the geometry"], src)
+    return path

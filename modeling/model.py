@@ -1,0 +1,163 @@
+"""The UVMS model: every symbolic quantity as a named CasADi Function.
+
+This is the single source of truth that the controller, the code generator, the FMUs and
+the firmware consume. ``build_model`` validates the geometry (closure at the start posture,
+conditioning of G_v along the valve task) before returning.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from . import dynamics as dyn
+from .kinematics import KinematicsSX, Layout, Scene, arm_chain, build_kinematics, derive_scene
+from .params import UVMSParams
+
+SX = ca.SX
+
+
+@dataclass
+class UVMSModel:
+    params: UVMSParams
+    options: dyn.ModelOptions
+    layout: Layout
+    scene: Scene
+    functions: dict[str, ca.Function] = field(default_factory=dict)
+    build_seconds: float = 0.0
+
+    def __getitem__(self, name: str) -> ca.Function:
+        return self.functions[name]
+
+    def eval(self, name: str, *args: object) -> np.ndarray | tuple[np.ndarray, ...]:
+        """Evaluate a Function numerically and return numpy arrays (vectors flattened)."""
+        out = self.functions[name](*args)
+        outs = out if isinstance(out, tuple) else (out,)
+        conv = tuple(_np(o) for o in outs)
+        return conv[0] if len(conv) == 1 else conv
+
+    def op_counts(self) -> dict[str, int]:
+        return {n: int(f.n_instructions()) for n, f in self.functions.items()}
+
+
+def _np(x: ca.DM) -> np.ndarray:
+    a = np.array(x)
+    return a.ravel() if a.ndim == 2 and a.shape[1] == 1 else a
+
+
+def _transform(R: SX, p: SX) -> SX:
+    return ca.vertcat(ca.horzcat(R, p), ca.horzcat(SX.zeros(1, 3), SX.ones(1, 1)))
+
+
+def valve_friction_torque(q_v_dot: SX, friction: SX) -> SX:
+    """Resisting torque of the valve: smoothed Coulomb plus viscous.
+
+    friction = [coulomb (N m), viscous (N m s/rad), smoothing speed (rad/s)].
+    """
+    return friction[0] * ca.tanh(q_v_dot / friction[2]) + friction[1] * q_v_dot
+
+
+def _kinematic_functions(k: KinematicsSX, params: UVMSParams) -> dict[str, ca.Function]:
+    lay = k.layout
+    q = k.q_all
+    G_u = k.G[:, lay.independent]
+    G_v = k.G[:, lay.dependent]
+    q_w = SX.sym("q_w", lay.n_w)
+    q_c = SX.sym("q_c", lay.n_c)
+    _, R_E, p_E = arm_chain(params.working, q_w)
+    _, R_C, p_C = arm_chain(params.clamping, q_c)
+    f = {}
+    f["working_arm_fk"] = ca.Function("working_arm_fk", [q_w], [_transform(R_E, p_E)],
+                                      ["q_w"], ["T_BE"])
+    f["clamping_arm_fk"] = ca.Function("clamping_arm_fk", [q_c], [_transform(R_C, p_C)],
+                                       ["q_c"], ["T_BC"])
+    for name, expr in (("closure", k.g), ("constraint_jacobian", k.G), ("G_u", G_u),
+                       ("G_v", G_v), ("Lambda", k.Lambda), ("Gamma", k.Gamma), ("J_f", k.J_f),
+                       ("J_b", k.J_b), ("F", k.F)):
+        f[name] = ca.Function(name, [q], [expr], ["q_all"], [name])
+    f["vehicle_pose_via_working_arm"] = ca.Function(
+        "vehicle_pose_via_working_arm", [q], [k.eta_w], ["q_all"], ["eta_w"])
+    f["vehicle_pose_via_clamping_arm"] = ca.Function(
+        "vehicle_pose_via_clamping_arm", [q], [k.eta_c], ["q_all"], ["eta_c"])
+    return f
+
+
+def _dynamic_functions(d: dyn.DynamicsSX, k: KinematicsSX) -> dict[str, ca.Function]:
+    lay = k.layout
+    q_r, zeta = d.q_r, d.zeta
+    f: dict[str, ca.Function] = {}
+    for name, expr in (("mass_matrix", d.M), ("mass_matrix_rigid", d.M_rb),
+                       ("added_mass_matrix", d.M_a)):
+        f[name] = ca.Function(name, [q_r], [expr], ["q_r"], ["M"])
+    for name, expr in (("coriolis_rigid", d.C_rb), ("coriolis_added", d.C_a),
+                       ("damping", d.D), ("bias_forces", d.bias)):
+        f[name] = ca.Function(name, [q_r, zeta], [expr], ["q_r", "zeta"], [name])
+    for name, expr in (("gravity", d.g_gravity), ("buoyancy", d.g_buoyancy),
+                       ("restoring", d.restoring)):
+        f[name] = ca.Function(name, [q_r], [expr], ["q_r"], [name])
+    kinetic = 0.5 * ca.dot(zeta, d.M @ zeta)
+    f["energy"] = ca.Function("energy", [q_r, zeta], [kinetic, d.potential],
+                              ["q_r", "zeta"], ["kinetic", "potential"])
+
+    # Constrained dynamics (Cheng et al. 2003; DESIGN.md 2.4).
+    q_all, F, J_f, J_b = k.q_all, k.F, k.J_f, k.J_b
+    q_u_dot = SX.sym("q_u_dot", lay.n_w)
+    tau_r = SX.sym("tau_r", lay.n_r)
+    f_d = SX.sym("f_d", 6)
+    friction = SX.sym("valve_friction", 3)
+    q_r_of_all = q_all[0:lay.n_r]
+    M = ca.substitute(d.M, q_r, q_r_of_all)
+    zeta_c = F @ q_u_dot
+    q_all_dot = k.Lambda @ q_u_dot
+    zeta_dot_bias = ca.jtimes(zeta_c, q_all, q_all_dot)  # F_dot q_u_dot
+    bias = ca.substitute(ca.substitute(d.bias, zeta, zeta_c), q_r, q_r_of_all)
+    M_hat = F.T @ M @ F
+    n_hat = F.T @ (M @ zeta_dot_bias + bias)
+    q_v_dot = J_f @ q_u_dot
+    tau_valve = valve_friction_torque(q_v_dot, friction)
+    generalized = F.T @ tau_r + J_b.T @ f_d - J_f.T @ tau_valve
+    q_u_ddot = ca.solve(M_hat, generalized - n_hat)
+    f["M_hat"] = ca.Function("M_hat", [q_all], [M_hat], ["q_all"], ["M_hat"])
+    f["n_hat"] = ca.Function("n_hat", [q_all, q_u_dot], [n_hat], ["q_all", "q_u_dot"],
+                             ["n_hat"])
+    q_v_dot_sym = SX.sym("q_v_dot")
+    f["valve_friction"] = ca.Function(
+        "valve_friction", [q_v_dot_sym, friction],
+        [valve_friction_torque(q_v_dot_sym, friction)], ["q_v_dot", "valve_friction"],
+        ["tau_valve"])
+    f["constrained_forward_dynamics"] = ca.Function(
+        "constrained_forward_dynamics", [q_all, q_u_dot, tau_r, f_d, friction],
+        [q_u_ddot, q_all_dot],
+        ["q_all", "q_u_dot", "tau_r", "f_d", "valve_friction"], ["q_u_ddot", "q_all_dot"])
+    return f
+
+
+def build_model(params: UVMSParams, options: dyn.ModelOptions | None = None,
+                check: bool = True) -> UVMSModel:
+    """Build every Function from validated parameters.
+
+    With ``check`` the geometry is validated along the valve task (see
+    ``modeling.assembly.check_geometry``); a ParameterError names the failing field.
+    """
+    t0 = time.perf_counter()
+    opts = options or dyn.ModelOptions()
+    scene = derive_scene(params)
+    kin = build_kinematics(params, scene)
+    dynamics = dyn.build_dynamics(params, opts)
+    model = UVMSModel(params=params, options=opts, layout=kin.layout, scene=scene)
+    model.functions.update(_kinematic_functions(kin, params))
+    model.functions.update(_dynamic_functions(dynamics, kin))
+    if check:
+        from .assembly import check_geometry
+
+        check_geometry(model)
+    model.build_seconds = time.perf_counter() - t0
+    return model
+
+
+def nominal_friction(params: UVMSParams) -> np.ndarray:
+    v = params.valve
+    return np.array([v.coulomb_friction, v.viscous_friction, v.friction_smoothing_speed])

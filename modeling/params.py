@@ -1,0 +1,521 @@
+"""Load and validate the UVMS parameter file (TOML).
+
+The loader is strict: unknown keys, missing keys, wrong types and physically impossible
+values are all reported, one line per problem, each naming the dotted field path. Nothing
+downstream ever sees an unvalidated value. Angles are read in degrees (``*_deg`` keys) and
+stored in radians.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+DEFAULT_PARAMS_PATH = Path(__file__).resolve().parent.parent / "params" / "default.toml"
+
+# Number of constraint equations of the closure (paper eq. 1) and of clamping-arm joints it
+# allows: 6 (working arm) + 4 (clamping arm: x, y, z, yaw) equations against 6 vehicle + 3
+# clamping + 1 valve dependent coordinates, so G_v is square only with 3 clamping joints.
+N_CLOSURE = 10
+N_CLAMPING_JOINTS = 3
+
+
+class ParameterError(ValueError):
+    """Raised when a parameter file is invalid; ``problems`` holds one line per problem."""
+
+    def __init__(self, problems: list[str], source: str = "") -> None:
+        self.problems = problems
+        self.source = source
+        prefix = f"{source}: " if source else ""
+        super().__init__("\n".join(prefix + p for p in problems))
+
+
+# --------------------------------------------------------------------------- schema
+# A field spec is a callable (path, value, problems) -> converted value or None.
+
+FieldSpec = Callable[[str, Any, list[str]], Any]
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def number(*, positive: bool = False, nonneg: bool = False, lo: float | None = None,
+           hi: float | None = None) -> FieldSpec:
+    def check(path: str, v: Any, problems: list[str]) -> float | None:
+        if not _is_number(v):
+            problems.append(f"{path}: expected a number, got {type(v).__name__} {v!r}")
+            return None
+        x = float(v)
+        if not math.isfinite(x):
+            problems.append(f"{path}: must be finite, got {x}")
+        elif positive and x <= 0.0:
+            problems.append(f"{path}: must be positive, got {x:g}")
+        elif nonneg and x < 0.0:
+            problems.append(f"{path}: must not be negative, got {x:g}")
+        elif lo is not None and x < lo:
+            problems.append(f"{path}: must be >= {lo:g}, got {x:g}")
+        elif hi is not None and x > hi:
+            problems.append(f"{path}: must be <= {hi:g}, got {x:g}")
+        else:
+            return x
+        return None
+    return check
+
+
+def integer(*, equals: int | None = None) -> FieldSpec:
+    def check(path: str, v: Any, problems: list[str]) -> int | None:
+        if not isinstance(v, int) or isinstance(v, bool):
+            problems.append(f"{path}: expected an integer, got {type(v).__name__} {v!r}")
+            return None
+        if equals is not None and v != equals:
+            problems.append(f"{path}: unsupported value {v} (this toolchain reads {equals})")
+            return None
+        return v
+    return check
+
+
+def text() -> FieldSpec:
+    def check(path: str, v: Any, problems: list[str]) -> str | None:
+        if not isinstance(v, str) or not v.strip():
+            problems.append(f"{path}: expected a non-empty string, got {v!r}")
+            return None
+        return v
+    return check
+
+
+def vector(n: int, *, positive: bool = False, nonneg: bool = False, unit: bool = False,
+           nonzero: bool = False) -> FieldSpec:
+    def check(path: str, v: Any, problems: list[str]) -> np.ndarray | None:
+        if not isinstance(v, list) or len(v) != n:
+            got = f"{len(v)} entries" if isinstance(v, list) else f"{type(v).__name__} {v!r}"
+            problems.append(f"{path}: expected a list of {n} numbers, got {got}")
+            return None
+        bad = [i for i, x in enumerate(v) if not _is_number(x) or not math.isfinite(float(x))]
+        if bad:
+            problems.append(f"{path}: entry {bad[0]} is not a finite number ({v[bad[0]]!r})")
+            return None
+        a = np.array([float(x) for x in v])
+        if positive and np.any(a <= 0.0):
+            i = int(np.argmax(a <= 0.0))
+            problems.append(f"{path}: entry {i} must be positive, got {a[i]:g}")
+            return None
+        if nonneg and np.any(a < 0.0):
+            i = int(np.argmax(a < 0.0))
+            problems.append(f"{path}: entry {i} must not be negative, got {a[i]:g}")
+            return None
+        norm = float(np.linalg.norm(a))
+        if (unit or nonzero) and norm < 1e-9:
+            problems.append(f"{path}: must not be the zero vector")
+            return None
+        if unit:
+            a = a / norm
+        return a
+    return check
+
+
+def inertia_matrix() -> FieldSpec:
+    def check(path: str, v: Any, problems: list[str]) -> np.ndarray | None:
+        if (not isinstance(v, list) or len(v) != 3
+                or any(not isinstance(r, list) or len(r) != 3 for r in v)):
+            problems.append(f"{path}: expected a 3x3 matrix as a list of 3 rows of 3 numbers")
+            return None
+        if any(not _is_number(x) or not math.isfinite(float(x)) for r in v for x in r):
+            problems.append(f"{path}: entries must be finite numbers")
+            return None
+        a = np.array(v, dtype=float)
+        if np.max(np.abs(a - a.T)) > 1e-9 * max(1.0, float(np.max(np.abs(a)))):
+            problems.append(f"{path}: must be symmetric")
+            return None
+        eig = np.linalg.eigvalsh(a)
+        if eig[0] <= 0.0:
+            problems.append(f"{path}: must be positive definite (smallest eigenvalue {eig[0]:.3g})")
+            return None
+        # A physical inertia tensor also obeys the triangle inequality of its principal moments.
+        if eig[2] > eig[0] + eig[1] + 1e-12:
+            problems.append(f"{path}: principal moments {np.round(eig, 6).tolist()} violate "
+                            "I1 + I2 >= I3, no rigid body has them")
+            return None
+        return a
+    return check
+
+
+def optional(spec: FieldSpec) -> FieldSpec:
+    spec.optional = True  # type: ignore[attr-defined]
+    return spec
+
+
+def _table(path: str, raw: Any, schema: dict[str, Any], problems: list[str]) -> dict[str, Any]:
+    """Validate a TOML table against ``schema``; returns converted values (None if invalid)."""
+    if not isinstance(raw, dict):
+        problems.append(f"{path or '<file>'}: expected a table, got {type(raw).__name__}")
+        return {}
+    out: dict[str, Any] = {}
+    for key in raw:
+        if key not in schema:
+            where = f"{path}.{key}" if path else key
+            known = ", ".join(sorted(schema))
+            problems.append(f"{where}: unknown key (known here: {known})")
+    for key, spec in schema.items():
+        where = f"{path}.{key}" if path else key
+        if key not in raw:
+            if getattr(spec, "optional", False):
+                out[key] = None
+            else:
+                problems.append(f"{where}: missing")
+                out[key] = None
+            continue
+        if isinstance(spec, dict):
+            out[key] = _table(where, raw[key], spec, problems)
+        elif isinstance(spec, list):  # array of tables: [min_count, item schema]
+            lo, item_schema = spec
+            items = raw[key]
+            if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
+                problems.append(f"{where}: expected an array of tables ([[{where}]])")
+                out[key] = []
+            elif len(items) < lo:
+                problems.append(f"{where}: needs at least {lo} entries, got {len(items)}")
+                out[key] = []
+            else:
+                out[key] = [_table(f"{where}[{i}]", it, item_schema, problems)
+                            for i, it in enumerate(items)]
+        else:
+            out[key] = spec(where, raw[key], problems)
+    return out
+
+
+JOINT_SCHEMA: dict[str, Any] = {
+    "name": text(),
+    "axis": vector(3, unit=True),
+    "origin_rpy_deg": optional(vector(3)),
+    "link_length": number(positive=True),
+    "link_direction": vector(3, unit=True),
+    "link_radius": number(positive=True),
+    "link_mass": number(positive=True),
+    "link_com": vector(3),
+    "link_inertia": inertia_matrix(),
+    "link_displaced_volume": number(nonneg=True),
+    "link_center_of_buoyancy": vector(3),
+    "link_drag_coefficient": number(nonneg=True),
+    "link_added_mass_coefficient": number(nonneg=True),
+}
+
+ARM_SCHEMA: dict[str, Any] = {
+    "mount_position": vector(3),
+    "mount_rpy_deg": vector(3),
+    "tool_rpy_deg": vector(3),
+    "joints": [1, JOINT_SCHEMA],
+}
+
+SCHEMA: dict[str, Any] = {
+    "schema_version": integer(equals=SCHEMA_VERSION),
+    "environment": {"gravity": number(nonneg=True), "water_density": number(nonneg=True)},
+    "vehicle": {
+        "mass": number(positive=True),
+        "inertia": inertia_matrix(),
+        "center_of_gravity": vector(3),
+        "center_of_buoyancy": vector(3),
+        "displaced_volume": number(nonneg=True),
+        "added_mass": vector(6, nonneg=True),
+        "linear_damping": vector(6, nonneg=True),
+        "quadratic_damping": vector(6, nonneg=True),
+    },
+    "valve": {
+        "wheel_diameter": number(positive=True),
+        "grip_rpy_deg": vector(3),
+        "coulomb_friction": number(nonneg=True),
+        "viscous_friction": number(nonneg=True),
+        "friction_smoothing_speed": number(positive=True),
+        "centre": optional(vector(3)),
+    },
+    "start_posture": {
+        "vehicle_rpy_deg": vector(3),
+        "vehicle_position": optional(vector(3)),
+        "working_deg": lambda p, v, pr: _angle_list(p, v, pr),
+        "clamping_deg": lambda p, v, pr: _angle_list(p, v, pr),
+        "valve_deg": number(lo=-360.0, hi=360.0),
+    },
+    "task": {
+        "valve_turn_deg": number(lo=-360.0, hi=360.0),
+        "peak_speed": number(positive=True),
+        "max_G_v_condition": number(lo=1.0),
+    },
+    "actuators": {
+        "vehicle_capacity": vector(6, positive=True),
+        "joint_capacity": number(positive=True),
+        "vehicle_weights": vector(6, positive=True),
+        "joint_weight": number(positive=True),
+    },
+    "controller": {
+        "kp": vector(3, positive=True),
+        "kd": vector(3, positive=True),
+        "rate_hz": number(positive=True),
+    },
+    "disturbance": {"force": number(nonneg=True), "direction_deg": number(lo=-360.0, hi=360.0)},
+    "arms": {"working": ARM_SCHEMA, "clamping": ARM_SCHEMA},
+}
+
+
+def _angle_list(path: str, v: Any, problems: list[str]) -> np.ndarray | None:
+    if not isinstance(v, list) or not v:
+        problems.append(f"{path}: expected a list of joint angles in degrees")
+        return None
+    return vector(len(v))(path, v, problems)
+
+
+# --------------------------------------------------------------------------- typed result
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    axis: np.ndarray
+    origin_rpy: np.ndarray  # rad
+    link_length: float
+    link_direction: np.ndarray
+    link_radius: float
+    link_mass: float
+    link_com: np.ndarray
+    link_inertia: np.ndarray  # about the CoM, joint frame
+    link_displaced_volume: float
+    link_center_of_buoyancy: np.ndarray
+    link_drag_coefficient: float
+    link_added_mass_coefficient: float
+
+    @property
+    def link_vector(self) -> np.ndarray:
+        return self.link_length * self.link_direction
+
+
+@dataclass(frozen=True)
+class Arm:
+    name: str
+    mount_position: np.ndarray
+    mount_rpy: np.ndarray
+    tool_rpy: np.ndarray
+    joints: tuple[Joint, ...]
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    mass: float
+    inertia: np.ndarray
+    center_of_gravity: np.ndarray
+    center_of_buoyancy: np.ndarray
+    displaced_volume: float
+    added_mass: np.ndarray
+    linear_damping: np.ndarray
+    quadratic_damping: np.ndarray
+
+
+@dataclass(frozen=True)
+class Valve:
+    wheel_radius: float
+    grip_rpy: np.ndarray
+    coulomb_friction: float
+    viscous_friction: float
+    friction_smoothing_speed: float
+    centre: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class StartPosture:
+    vehicle_rpy: np.ndarray
+    vehicle_position: np.ndarray | None
+    q_w: np.ndarray
+    q_c: np.ndarray
+    q_v: float
+
+
+@dataclass(frozen=True)
+class Task:
+    valve_turn: float  # rad
+    peak_speed: float  # rad/s
+    max_G_v_condition: float
+
+
+@dataclass(frozen=True)
+class Actuators:
+    vehicle_capacity: np.ndarray
+    joint_capacity: float
+    vehicle_weights: np.ndarray
+    joint_weight: float
+
+
+@dataclass(frozen=True)
+class Controller:
+    kp: np.ndarray
+    kd: np.ndarray
+    rate_hz: float
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    force: float
+    direction: float  # rad, in the body x-y plane from x
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """Body-frame wrench [F; M] applied at the body origin."""
+        return np.array([self.force * math.cos(self.direction),
+                         self.force * math.sin(self.direction), 0.0, 0.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True)
+class UVMSParams:
+    gravity: float
+    water_density: float
+    vehicle: Vehicle
+    valve: Valve
+    start: StartPosture
+    task: Task
+    actuators: Actuators
+    controller: Controller
+    disturbance: Disturbance
+    working: Arm
+    clamping: Arm
+    source: str
+    digest: str  # sha256 of the canonical validated content
+
+    @property
+    def n_w(self) -> int:
+        return len(self.working.joints)
+
+    @property
+    def n_c(self) -> int:
+        return len(self.clamping.joints)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Diagonal of W (paper eq. 17): vehicle axes, working joints, clamping joints."""
+        return np.concatenate([self.actuators.vehicle_weights,
+                               np.full(self.n_w + self.n_c, self.actuators.joint_weight)])
+
+
+def _deg(a: np.ndarray | float) -> Any:
+    return np.deg2rad(a)
+
+
+def _arm(name: str, d: dict[str, Any]) -> Arm:
+    joints = tuple(
+        Joint(
+            name=j["name"], axis=j["axis"],
+            origin_rpy=_deg(j["origin_rpy_deg"]) if j["origin_rpy_deg"] is not None
+            else np.zeros(3),
+            link_length=j["link_length"], link_direction=j["link_direction"],
+            link_radius=j["link_radius"], link_mass=j["link_mass"], link_com=j["link_com"],
+            link_inertia=j["link_inertia"], link_displaced_volume=j["link_displaced_volume"],
+            link_center_of_buoyancy=j["link_center_of_buoyancy"],
+            link_drag_coefficient=j["link_drag_coefficient"],
+            link_added_mass_coefficient=j["link_added_mass_coefficient"],
+        )
+        for j in d["joints"]
+    )
+    return Arm(name=name, mount_position=d["mount_position"], mount_rpy=_deg(d["mount_rpy_deg"]),
+               tool_rpy=_deg(d["tool_rpy_deg"]), joints=joints)
+
+
+def _cross_checks(v: dict[str, Any], problems: list[str]) -> None:
+    """Checks that involve more than one field."""
+    arms = v["arms"]
+    names: dict[str, str] = {}
+    for arm_name in ("working", "clamping"):
+        for i, j in enumerate(arms[arm_name]["joints"]):
+            if j["name"] in names:
+                problems.append(f"arms.{arm_name}.joints[{i}].name: duplicate joint name "
+                                f"{j['name']!r} (also in {names[j['name']]})")
+            names[j["name"]] = f"arms.{arm_name}"
+            if j["link_com"] is not None and j["link_length"] is not None:
+                if np.linalg.norm(j["link_com"]) > 2.0 * j["link_length"] + 0.5:
+                    problems.append(f"arms.{arm_name}.joints[{i}].link_com: lies "
+                                    f"{np.linalg.norm(j['link_com']):.3g} m from the joint, far "
+                                    "outside a link of this length")
+    nc = len(arms["clamping"]["joints"])
+    if nc != N_CLAMPING_JOINTS:
+        problems.append(f"arms.clamping.joints: the closure (4 clamping equations) needs exactly "
+                        f"{N_CLAMPING_JOINTS} clamping joints, got {nc}")
+    start = v["start_posture"]
+    for key, arm_name in (("working_deg", "working"), ("clamping_deg", "clamping")):
+        n = len(arms[arm_name]["joints"])
+        if start[key] is not None and len(start[key]) != n:
+            problems.append(f"start_posture.{key}: has {len(start[key])} angles but "
+                            f"arms.{arm_name} has {n} joints")
+    nw = len(arms["working"]["joints"])
+    for key in ("kp", "kd"):
+        # Gains are per independent (working) joint.
+        if nw != 3:
+            problems.append(f"controller.{key}: gains are given for 3 independent joints but "
+                            f"arms.working has {nw}")
+            break
+
+
+def _canonical(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return [_canonical(x) for x in obj.tolist()]
+    if isinstance(obj, dict):
+        return {k: _canonical(obj[k]) for k in sorted(obj)}
+    if isinstance(obj, list):
+        return [_canonical(x) for x in obj]
+    if isinstance(obj, float):
+        return float(repr(obj)) if math.isfinite(obj) else str(obj)
+    return obj
+
+
+def parse_params(raw: dict[str, Any], source: str = "<dict>") -> UVMSParams:
+    """Validate a parsed TOML document; raises ParameterError listing every problem."""
+    problems: list[str] = []
+    v = _table("", raw, SCHEMA, problems)
+    if not problems:
+        _cross_checks(v, problems)
+    if problems:
+        raise ParameterError(problems, source)
+    digest = hashlib.sha256(json.dumps(_canonical(raw), sort_keys=True,
+                                       separators=(",", ":")).encode()).hexdigest()
+    ve, va, st, ta, ac, co, di = (v[k] for k in ("vehicle", "valve", "start_posture", "task",
+                                                  "actuators", "controller", "disturbance"))
+    return UVMSParams(
+        gravity=v["environment"]["gravity"], water_density=v["environment"]["water_density"],
+        vehicle=Vehicle(**ve),
+        valve=Valve(wheel_radius=va["wheel_diameter"] / 2.0, grip_rpy=_deg(va["grip_rpy_deg"]),
+                    coulomb_friction=va["coulomb_friction"],
+                    viscous_friction=va["viscous_friction"],
+                    friction_smoothing_speed=va["friction_smoothing_speed"],
+                    centre=va["centre"]),
+        start=StartPosture(vehicle_rpy=_deg(st["vehicle_rpy_deg"]),
+                           vehicle_position=st["vehicle_position"],
+                           q_w=_deg(st["working_deg"]), q_c=_deg(st["clamping_deg"]),
+                           q_v=float(_deg(st["valve_deg"]))),
+        task=Task(valve_turn=float(_deg(ta["valve_turn_deg"])), peak_speed=ta["peak_speed"],
+                  max_G_v_condition=ta["max_G_v_condition"]),
+        actuators=Actuators(**ac),
+        controller=Controller(**co),
+        disturbance=Disturbance(force=di["force"], direction=float(_deg(di["direction_deg"]))),
+        working=_arm("working", v["arms"]["working"]),
+        clamping=_arm("clamping", v["arms"]["clamping"]),
+        source=source, digest=digest,
+    )
+
+
+def load_params(path: str | Path | None = None) -> UVMSParams:
+    """Read and validate a parameter file (default: params/default.toml)."""
+    p = Path(path) if path is not None else DEFAULT_PARAMS_PATH
+    try:
+        text_ = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ParameterError(["file not found"], str(p)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError([f"cannot read file ({exc})"], str(p)) from None
+    try:
+        raw = tomllib.loads(text_)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError([f"not valid TOML: {exc}"], str(p)) from None
+    return parse_params(raw, str(p))

@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# Set up everything the toolchain needs, idempotently:
+#   scripts/setup.sh          runtime: Python venv with the toolchain (main job)
+#   scripts/setup.sh --test   also the validation references (Pinocchio) and dev tools
+# Debian packages are installed with apt-get only when missing (run as root on Debian).
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+MODE="${1:-}"
+
+log() { printf '[setup] %s\n' "$*"; }
+
+apt_install() {
+    if ! command -v apt-get >/dev/null 2>&1; then
+        echo "[setup] error: missing $* and no apt-get to install it; install it by hand" >&2
+        exit 1
+    fi
+    log "apt-get install $*"
+    if [ -z "${UVMS_APT_UPDATED:-}" ]; then
+        DEBIAN_FRONTEND=noninteractive apt-get update -qq
+        export UVMS_APT_UPDATED=1
+    fi
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$@" >/dev/null
+}
+
+PY="${UVMS_PYTHON:-python3}"
+command -v "$PY" >/dev/null 2>&1 || apt_install python3
+"$PY" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)' || {
+    echo "[setup] error: Python >= 3.11 required, found $("$PY" --version)" >&2; exit 1; }
+"$PY" -c 'import venv, ensurepip' 2>/dev/null || apt_install python3-venv python3-pip
+
+if [ "$MODE" = "--test" ]; then
+    missing=()
+    command -v gcc >/dev/null 2>&1 || missing+=(gcc)
+    [ ${#missing[@]} -eq 0 ] || apt_install "${missing[@]}"
+    EXTRAS="validation,dev"
+else
+    EXTRAS=""
+fi
+
+if [ ! -x .venv/bin/python ]; then
+    log "creating .venv"
+    "$PY" -m venv .venv
+fi
+SPEC="."
+[ -n "$EXTRAS" ] && SPEC=".[$EXTRAS]"
+STAMP=".venv/.uvms-installed-$(sha256sum pyproject.toml | cut -c1-16)-${EXTRAS:-base}"
+if [ ! -f "$STAMP" ]; then
+    log "installing $SPEC into .venv (first run downloads packages)"
+    .venv/bin/python -m pip install --quiet --upgrade pip
+    .venv/bin/python -m pip install --quiet -e "$SPEC"
+    touch "$STAMP"
+else
+    log ".venv is up to date"
+fi

@@ -1,0 +1,55 @@
+"""``uvms`` command: a thin layer over modeling/ (and, later, codegen/ and validation/)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+from modeling.params import DEFAULT_PARAMS_PATH, ParameterError, load_params
+
+
+def _cmd_model(args: argparse.Namespace) -> int:
+    from modeling.model import build_model
+    from modeling.summary import format_summary, summarize
+
+    t0 = time.perf_counter()
+    params = load_params(args.params)
+    print(f"building the symbolic model from {params.source} ...", file=sys.stderr, flush=True)
+    model = build_model(params)
+    summary = summarize(model)
+    if args.json:
+        print(json.dumps(asdict(summary), indent=2))
+    else:
+        print(format_summary(summary))
+        print(f"  total time       {time.perf_counter() - t0:.2f} s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="uvms", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    p = sub.add_parser("model", help="build the symbolic model and print its summary")
+    p.add_argument("--params", type=Path, default=DEFAULT_PARAMS_PATH, metavar="FILE",
+                   help=f"parameter file (default: {DEFAULT_PARAMS_PATH.name} in params/)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=_cmd_model)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ParameterError as exc:
+        for problem in exc.problems:
+            print(f"uvms: error: {exc.source}: {problem}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
