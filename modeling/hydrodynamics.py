@@ -14,8 +14,10 @@ import numpy as np
 SX = ca.SX
 
 # |u| is smoothed as sqrt(u.u + eps^2): keeps drag differentiable at rest for code generation
-# and stays dissipative (force . velocity <= 0). 1 mm/s changes the drag by < 1e-3 relative
-# above 3 cm/s.
+# and stays dissipative (force . velocity <= 0). The same eps serves as 1e-3 rad/s for the
+# angular rates of the hull. Measured effect (tests/test_dynamics_pinocchio.py): about 3e-3
+# relative in the generalized link drag at the slow valve-task speeds, where link points near
+# the joints move at well under 3 cm/s; 2e-4 at 1 m/s.
 SPEED_SMOOTHING = 1e-3  # m/s
 GAUSS_POINTS = 4  # exact for the added-mass polynomial, < 1e-3 error on the drag integrand
 

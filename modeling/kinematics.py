@@ -169,7 +169,7 @@ class KinematicsSX:
     layout: Layout
     q_all: SX
     eta_w: SX  # vehicle pose through the working arm (6)
-    eta_c: SX  # vehicle [x y z psi] through the clamping arm (4)
+    eta_c: SX  # vehicle [x y z psi] through the clamping arm (4), paper's eta_c*
     g: SX
     G: SX
     Lambda: SX
@@ -191,10 +191,22 @@ def _pose_through_working_arm(params: UVMSParams, scene: Scene, q_w: SX, q_v: SX
     return R_OB, p_OE - R_OB @ p_BE
 
 
-def _pose_through_clamping_arm(params: UVMSParams, scene: Scene, q_c: SX) -> tuple[SX, SX]:
+def _clamp_equations_source(params: UVMSParams, scene: Scene, eta: SX, q_c: SX) -> SX:
+    """eta_c* = [x y z psi] of the vehicle reached from the pipe grip through the clamping arm.
+
+    Position: the vehicle origin that puts the clamp point at the origin of {O} given the
+    vehicle's actual attitude, -R(eta) p_BC(q_c). Yaw: psi plus the yaw error of the clamp frame
+    against its start value. The clamp thus holds a point and a heading (4 equations, paper
+    eq. 1); its roll and pitch are left to the working-arm equations. For the default planar
+    layout this equals rebuilding the vehicle pose from a fixed grip frame.
+    """
     _, R_BC, p_BC = arm_chain(params.clamping, q_c)
-    R_OB = ca.DM(scene.clamp_rotation) @ R_BC.T
-    return R_OB, -R_OB @ p_BC
+    R_OB = sp.rpy_matrix(eta[3:6])
+    R_OC = R_OB @ R_BC
+    R0 = scene.clamp_rotation
+    yaw0 = float(np.arctan2(R0[1, 0], R0[0, 0]))
+    yaw_error = sp.wrap_angle(ca.atan2(R_OC[1, 0], R_OC[0, 0]) - yaw0)
+    return ca.vertcat(-R_OB @ p_BC, eta[5] - yaw_error)
 
 
 def build_kinematics(params: UVMSParams, scene: Scene) -> KinematicsSX:
@@ -204,9 +216,7 @@ def build_kinematics(params: UVMSParams, scene: Scene) -> KinematicsSX:
 
     R_w, p_w = _pose_through_working_arm(params, scene, q_w, q_v)
     eta_w = ca.vertcat(p_w, sp.rpy_from_matrix(R_w))
-    R_c, p_c = _pose_through_clamping_arm(params, scene, q_c)
-    psi_c = ca.atan2(R_c[1, 0], R_c[0, 0])
-    eta_c = ca.vertcat(p_c, psi_c)
+    eta_c = _clamp_equations_source(params, scene, eta, q_c)
 
     # Angle differences are wrapped so the closure is insensitive to 2*pi branches.
     g = ca.vertcat(
@@ -218,17 +228,18 @@ def build_kinematics(params: UVMSParams, scene: Scene) -> KinematicsSX:
     G = ca.jacobian(g, q_all)
 
     # Structured elimination (DESIGN.md 2.3). With g1 = eta_w(q_w, q_v) - eta and
-    # g2 = eta_c(q_c) - S eta, S selecting [x y z psi]:
-    #   eta_dot = A_w q_w_dot + a q_v_dot,   B q_c_dot - S a q_v_dot = S A_w q_w_dot,
-    # so G_v^-1 reduces to one 4x4 solve with K = [B, -S a]. This equals
+    # g2 = h(eta, q_c) (4 clamp equations):
+    #   eta_dot = A_w q_w_dot + a q_v_dot,
+    #   H_c q_c_dot + H_eta a q_v_dot = -H_eta A_w q_w_dot,
+    # so G_v^-1 reduces to one 4x4 solve with K = [H_c, H_eta a]. This equals
     # P [I; -G_v^-1 G_u] exactly; tests compare it with the dense formula.
+    g2 = g[6:10]
     A_w = ca.jacobian(eta_w, q_w)
     a = ca.jacobian(eta_w, q_v)
-    B = ca.jacobian(eta_c, q_c)
-    S_rows = [0, 1, 2, 5]
-    K = ca.horzcat(B, -a[S_rows, :])
-    rhs = A_w[S_rows, :]
-    x = ca.solve(K, rhs)  # [q_c_dot; q_v_dot] per unit q_w_dot
+    H_eta = ca.jacobian(g2, eta)
+    H_c = ca.jacobian(g2, q_c)
+    K = ca.horzcat(H_c, H_eta @ a)
+    x = ca.solve(K, -H_eta @ A_w)  # [q_c_dot; q_v_dot] per unit q_w_dot
     dq_c, dq_v = x[0:lay.n_c, :], x[lay.n_c, :]
     d_eta = A_w + a @ dq_v
     Lambda = ca.vertcat(d_eta, SX.eye(lay.n_w), dq_c, dq_v)

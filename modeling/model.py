@@ -44,7 +44,10 @@ class UVMSModel:
 
 
 def _np(x: ca.DM) -> np.ndarray:
+    """Column vectors become 1-D arrays and 1x1 results 0-D arrays; matrices stay 2-D."""
     a = np.array(x)
+    if a.shape == (1, 1):
+        return a.reshape(())
     return a.ravel() if a.ndim == 2 and a.shape[1] == 1 else a
 
 

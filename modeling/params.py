@@ -434,11 +434,6 @@ def _cross_checks(v: dict[str, Any], problems: list[str]) -> None:
                 problems.append(f"arms.{arm_name}.joints[{i}].name: duplicate joint name "
                                 f"{j['name']!r} (also in {names[j['name']]})")
             names[j["name"]] = f"arms.{arm_name}"
-            if j["link_com"] is not None and j["link_length"] is not None:
-                if np.linalg.norm(j["link_com"]) > 2.0 * j["link_length"] + 0.5:
-                    problems.append(f"arms.{arm_name}.joints[{i}].link_com: lies "
-                                    f"{np.linalg.norm(j['link_com']):.3g} m from the joint, far "
-                                    "outside a link of this length")
     nc = len(arms["clamping"]["joints"])
     if nc != N_CLAMPING_JOINTS:
         problems.append(f"arms.clamping.joints: the closure (4 clamping equations) needs exactly "
@@ -450,12 +445,10 @@ def _cross_checks(v: dict[str, Any], problems: list[str]) -> None:
             problems.append(f"start_posture.{key}: has {len(start[key])} angles but "
                             f"arms.{arm_name} has {n} joints")
     nw = len(arms["working"]["joints"])
-    for key in ("kp", "kd"):
-        # Gains are per independent (working) joint.
-        if nw != 3:
-            problems.append(f"controller.{key}: gains are given for 3 independent joints but "
-                            f"arms.working has {nw}")
-            break
+    if nw != len(v["controller"]["kp"]):
+        # Gains act on the independent (working) joints, one per joint.
+        problems.append(f"controller.kp: gains are given for {len(v['controller']['kp'])} "
+                        f"independent joints but arms.working has {nw}")
 
 
 def _canonical(obj: Any) -> Any:

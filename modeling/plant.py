@@ -1,0 +1,84 @@
+"""Numeric integration of the constrained UVMS dynamics (the plant).
+
+State: q_all (all joints, kept on the constraint manifold) and q_u_dot. The dependent joints
+are integrated with q_all_dot = Lambda q_u_dot and, at every output sample, projected back
+onto g = 0 by Newton on G_v with q_u fixed, so constraint drift never accumulates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .assembly import assemble
+from .model import UVMSModel, nominal_friction
+
+TorqueLaw = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class PlantTrajectory:
+    t: np.ndarray  # (N,)
+    q_all: np.ndarray  # (N, n_all), projected onto g = 0
+    q_u_dot: np.ndarray  # (N, n_u)
+    residual_before_projection: np.ndarray  # (N,) max |g| of the integrated state
+
+    def zeta(self, model: UVMSModel) -> np.ndarray:
+        """Free-floating velocities [nu; q_w_dot; q_c_dot] = F q_u_dot at every sample."""
+        return np.array([model.eval("F", q) @ qd for q, qd in
+                         zip(self.q_all, self.q_u_dot, strict=True)])
+
+    def energy(self, model: UVMSModel) -> np.ndarray:
+        """Kinetic plus potential energy at every sample (J)."""
+        n_r = model.layout.n_r
+        out = []
+        for q, z in zip(self.q_all, self.zeta(model), strict=True):
+            kin, pot = model.eval("energy", q[:n_r], z)
+            out.append(np.asarray(kin).item() + np.asarray(pot).item())
+        return np.array(out)
+
+
+def simulate(model: UVMSModel, q_all0: np.ndarray, q_u_dot0: np.ndarray, t_end: float,
+             tau_r: TorqueLaw | np.ndarray | None = None, f_d: np.ndarray | None = None,
+             friction: np.ndarray | None = None, samples: int = 101, rtol: float = 1e-10,
+             atol: float = 1e-12) -> PlantTrajectory:
+    """Integrate the constrained forward dynamics from (q_all0, q_u_dot0) over [0, t_end].
+
+    ``tau_r`` is a constant actuator vector (n_r) or a law tau(t, q_all, q_u_dot); ``f_d`` an
+    external body-frame wrench on the vehicle; ``friction`` the valve friction parameters
+    [coulomb, viscous, smoothing speed] (default: the parameter file's).
+    """
+    lay = model.layout
+    n_all, n_u = lay.n_all, lay.n_w
+    fd = np.zeros(6) if f_d is None else np.asarray(f_d, dtype=float)
+    fr = nominal_friction(model.params) if friction is None else np.asarray(friction, float)
+    if callable(tau_r):
+        law: TorqueLaw = tau_r
+    else:
+        constant = np.zeros(lay.n_r) if tau_r is None else np.asarray(tau_r, dtype=float)
+
+        def law(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+            return constant
+    fwd = model["constrained_forward_dynamics"]
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        q, qd = x[:n_all], x[n_all:]
+        q_u_ddot, q_all_dot = fwd(q, qd, law(t, q, qd), fd, fr)
+        return np.concatenate([np.asarray(q_all_dot).ravel(), np.asarray(q_u_ddot).ravel()])
+
+    t_eval = np.linspace(0.0, t_end, samples)
+    x0 = np.concatenate([q_all0, q_u_dot0])
+    sol = solve_ivp(rhs, (0.0, t_end), x0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol)
+    if not sol.success:
+        raise RuntimeError(f"plant integration failed: {sol.message}")
+    q_out = np.empty((samples, n_all))
+    res = np.empty(samples)
+    for k in range(samples):
+        q = sol.y[:n_all, k]
+        res[k] = float(np.max(np.abs(model.eval("closure", q))))
+        q_out[k] = assemble(model, q[lay.independent], q)
+    return PlantTrajectory(t=sol.t, q_all=q_out, q_u_dot=sol.y[n_all:n_all + n_u].T,
+                           residual_before_projection=res)
