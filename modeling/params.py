@@ -247,6 +247,8 @@ SCHEMA: dict[str, Any] = {
     "task": {
         "valve_turn_deg": number(lo=-360.0, hi=360.0),
         "peak_speed": number(positive=True),
+        "ramp_time": number(positive=True),
+        "hold_time": number(nonneg=True),
         "max_G_v_condition": number(lo=1.0),
     },
     "actuators": {
@@ -340,7 +342,18 @@ class StartPosture:
 class Task:
     valve_turn: float  # rad
     peak_speed: float  # rad/s
+    ramp_time: float  # s, speed ramps up (and down) over this time
+    hold_time: float  # s, at rest after the turn
     max_G_v_condition: float
+
+    @property
+    def cruise_time(self) -> float:
+        return abs(self.valve_turn) / self.peak_speed - self.ramp_time
+
+    @property
+    def duration(self) -> float:
+        """Length of the valve-turn experiment: two ramps, cruise and hold."""
+        return 2.0 * self.ramp_time + self.cruise_time + self.hold_time
 
 
 @dataclass(frozen=True)
@@ -444,6 +457,13 @@ def _cross_checks(v: dict[str, Any], problems: list[str]) -> None:
         if start[key] is not None and len(start[key]) != n:
             problems.append(f"start_posture.{key}: has {len(start[key])} angles but "
                             f"arms.{arm_name} has {n} joints")
+    ta = v["task"]
+    if ta["valve_turn_deg"] and ta["peak_speed"] and ta["ramp_time"]:
+        reach = ta["peak_speed"] * ta["ramp_time"]
+        if reach > abs(math.radians(ta["valve_turn_deg"])):
+            problems.append(f"task.ramp_time: at peak_speed the two ramps alone turn the valve "
+                            f"{math.degrees(reach):.1f} deg, more than valve_turn_deg "
+                            f"{ta['valve_turn_deg']:g}; shorten the ramps")
     nw = len(arms["working"]["joints"])
     if nw != len(v["controller"]["kp"]):
         # Gains act on the independent (working) joints, one per joint.
@@ -488,6 +508,7 @@ def parse_params(raw: dict[str, Any], source: str = "<dict>") -> UVMSParams:
                            q_w=_deg(st["working_deg"]), q_c=_deg(st["clamping_deg"]),
                            q_v=float(_deg(st["valve_deg"]))),
         task=Task(valve_turn=float(_deg(ta["valve_turn_deg"])), peak_speed=ta["peak_speed"],
+                  ramp_time=ta["ramp_time"], hold_time=ta["hold_time"],
                   max_G_v_condition=ta["max_G_v_condition"]),
         actuators=Actuators(**ac),
         controller=Controller(**co),

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -82,3 +83,36 @@ def simulate(model: UVMSModel, q_all0: np.ndarray, q_u_dot0: np.ndarray, t_end: 
         q_out[k] = assemble(model, q[lay.independent], q)
     return PlantTrajectory(t=sol.t, q_all=q_out, q_u_dot=sol.y[n_all:n_all + n_u].T,
                            residual_before_projection=res)
+
+
+def plant_step_function(model: UVMSModel, substeps: int) -> ca.Function:
+    """One zero-order-hold period of the plant as a CasADi Function: ``substeps`` classical RK4
+    steps of the constrained dynamics with constant tau_r and f_d.
+
+    plant_step(q_all, q_u_dot, tau_r, f_d, valve_friction, dt) -> (q_all_next, q_u_dot_next)
+    """
+    lay = model.layout
+    fwd = model["constrained_forward_dynamics"]
+    q = ca.SX.sym("q_all", lay.n_all)
+    qd = ca.SX.sym("q_u_dot", lay.n_w)
+    tau = ca.SX.sym("tau_r", lay.n_r)
+    fd = ca.SX.sym("f_d", 6)
+    fr = ca.SX.sym("valve_friction", 3)
+    dt = ca.SX.sym("dt")
+    h = dt / substeps
+
+    def f(x_q: ca.SX, x_qd: ca.SX) -> tuple[ca.SX, ca.SX]:
+        acc, q_dot = fwd(x_q, x_qd, tau, fd, fr)
+        return q_dot, acc
+
+    x_q, x_qd = q, qd
+    for _ in range(substeps):
+        a1, b1 = f(x_q, x_qd)
+        a2, b2 = f(x_q + h / 2 * a1, x_qd + h / 2 * b1)
+        a3, b3 = f(x_q + h / 2 * a2, x_qd + h / 2 * b2)
+        a4, b4 = f(x_q + h * a3, x_qd + h * b3)
+        x_q = x_q + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        x_qd = x_qd + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+    return ca.Function("plant_step", [q, qd, tau, fd, fr, dt], [x_q, x_qd],
+                       ["q_all", "q_u_dot", "tau_r", "f_d", "valve_friction", "dt"],
+                       ["q_all_next", "q_u_dot_next"])

@@ -32,6 +32,13 @@ command -v "$PY" >/dev/null 2>&1 || apt_install python3
 if [ "$MODE" = "--test" ]; then
     missing=()
     command -v gcc >/dev/null 2>&1 || missing+=(gcc)
+    # Code generator tests (tests/test_codegen*.py): host clang, Cortex-M4F cross compiler
+    # with newlib's libm, valgrind for the benchmark's instruction counts.
+    command -v clang >/dev/null 2>&1 || missing+=(clang)
+    command -v arm-none-eabi-gcc >/dev/null 2>&1 || missing+=(gcc-arm-none-eabi)
+    [ -e /usr/lib/arm-none-eabi/newlib/thumb/v7e-m+fp/hard/libm.a ] \
+        || missing+=(libnewlib-arm-none-eabi)
+    command -v valgrind >/dev/null 2>&1 || missing+=(valgrind)
     [ ${#missing[@]} -eq 0 ] || apt_install "${missing[@]}"
     EXTRAS="validation,dev"
 else

@@ -30,14 +30,42 @@ def _cmd_model(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from modeling.model import build_model
+    from validation.closed_loop import stderr_progress
+    from validation.scenarios import run_scenario, write_scenario
+
+    params = load_params(args.params)
+    model = build_model(params)
+    print(f"simulating scenario {args.scenario} ({params.task.duration:g} s per case at "
+          f"{params.controller.rate_hz:g} Hz)", file=sys.stderr, flush=True)
+    result = run_scenario(model, args.scenario, progress=stderr_progress)
+    for path in write_scenario(args.out, model, result):
+        print(f"wrote {path}")
+    return 0
+
+
+def _params_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", type=Path, default=DEFAULT_PARAMS_PATH, metavar="FILE",
+                   help=f"parameter file (default: {DEFAULT_PARAMS_PATH.name} in params/)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="uvms", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("model", help="build the symbolic model and print its summary")
-    p.add_argument("--params", type=Path, default=DEFAULT_PARAMS_PATH, metavar="FILE",
-                   help=f"parameter file (default: {DEFAULT_PARAMS_PATH.name} in params/)")
+    _params_arg(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=_cmd_model)
+
+    from validation.scenarios import SCENARIO_NAMES
+
+    p = sub.add_parser("simulate", help="run a closed-loop scenario, write CSV and JSON")
+    p.add_argument("--scenario", required=True, choices=SCENARIO_NAMES)
+    _params_arg(p)
+    p.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
+                   help="output directory (default: out/); results go to DIR/SCENARIO/")
+    p.set_defaults(func=_cmd_simulate)
     return parser
 
 

@@ -1,0 +1,129 @@
+"""Closed-loop simulation: the cooperative controller at a fixed rate (zero-order hold) on the
+constrained plant (RK4 substeps inside each period), with projection onto g = 0 every period.
+
+This is the Python reference that the FMUs and the firmware are compared with.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from modeling.assembly import assemble, start_configuration
+from modeling.controller import MODES, build_controller_functions
+from modeling.model import UVMSModel, nominal_friction
+from modeling.plant import plant_step_function
+
+PLANT_SUBSTEPS = 2  # RK4 substeps per controller period (tests check against DOP853)
+DRIFT_LIMIT = 1e-8  # max |g| allowed before projection
+
+
+@dataclass(frozen=True)
+class ClosedLoopCase:
+    """One run: controller mode, what the controller knows of the disturbance, what acts."""
+
+    name: str
+    mode: str = "cooperative"
+    disturbance: np.ndarray = field(default_factory=lambda: np.zeros(6))  # acts on the plant
+    compensate: bool = False  # the controller is given the (measured) disturbance
+    kp: np.ndarray | None = None
+    kd: np.ndarray | None = None
+    weights: np.ndarray | None = None
+    duration: float | None = None
+    rate_hz: float | None = None
+
+
+@dataclass
+class ClosedLoopResult:
+    case: ClosedLoopCase
+    t: np.ndarray  # (N,) controller ticks
+    q_all: np.ndarray  # (N, 13) measured (projected) configuration at each tick
+    q_u_dot: np.ndarray  # (N, 3)
+    q_all_d: np.ndarray  # (N, 13) desired configuration
+    q_v_d: np.ndarray  # (N,)
+    tau_r: np.ndarray  # (N, 12) actuator efforts held over [t_k, t_k+1)
+    residual: np.ndarray  # (N,) max |g| before projection at t_k
+
+    @property
+    def q_v(self) -> np.ndarray:
+        return self.q_all[:, -1]
+
+    @property
+    def valve_error(self) -> np.ndarray:
+        return self.q_v_d - self.q_v
+
+
+class ClosedLoop:
+    """Builds the per-period Functions once per model; runs cases."""
+
+    def __init__(self, model: UVMSModel) -> None:
+        self.model = model
+        self.ctrl = build_controller_functions(model)
+        self.plant_step = plant_step_function(model, PLANT_SUBSTEPS)
+
+    def run(self, case: ClosedLoopCase,
+            progress: Callable[[float], None] | None = None) -> ClosedLoopResult:
+        m, p = self.model, self.model.params
+        if case.mode not in MODES:
+            raise ValueError(f"unknown mode {case.mode!r} (known: {', '.join(MODES)})")
+        kp = p.controller.kp if case.kp is None else np.asarray(case.kp, float)
+        kd = p.controller.kd if case.kd is None else np.asarray(case.kd, float)
+        w = p.weights if case.weights is None else np.asarray(case.weights, float)
+        for name, val in (("kp", kp), ("kd", kd), ("weights", w)):
+            if np.any(~np.isfinite(val)) or np.any(val <= 0):
+                raise ValueError(f"{name} must be positive and finite, got {val}")
+        rate = p.controller.rate_hz if case.rate_hz is None else case.rate_hz
+        duration = p.task.duration if case.duration is None else case.duration
+        dt = 1.0 / rate
+        n = round(duration * rate) + 1
+        mode = float(MODES[case.mode])
+        f_true = np.asarray(case.disturbance, float)
+        f_est = f_true if case.compensate else np.zeros(6)
+        friction = nominal_friction(p)
+        lay = m.layout
+        ctrl, traj, step = self.ctrl["cooperative_controller"], self.ctrl["trajectory_step"], \
+            self.plant_step
+        profile = self.ctrl["valve_profile"]
+
+        q = start_configuration(m)
+        qd = np.zeros(lay.n_w)
+        q_d = q.copy()
+        out_q = np.empty((n, lay.n_all))
+        out_qd = np.empty((n, lay.n_w))
+        out_qdes = np.empty((n, lay.n_all))
+        out_qvd = np.empty(n)
+        out_tau = np.empty((n, lay.n_r))
+        out_res = np.zeros(n)
+        report_every = max(1, n // 20)
+        for k in range(n):
+            t = k * dt
+            q_d_next, qud_d = traj(q_d, t, dt)
+            tau, _ = ctrl(q, qd, q_d, qud_d, f_est, kp, kd, w, mode)
+            tau = np.asarray(tau).ravel()
+            out_q[k], out_qd[k], out_qdes[k], out_tau[k] = q, qd, q_d, tau
+            out_qvd[k] = float(profile(t)[0])
+            if k == n - 1:
+                break
+            q_next, qd_next = step(q, qd, tau, f_true, friction, dt)
+            q = np.asarray(q_next).ravel()
+            qd = np.asarray(qd_next).ravel()
+            out_res[k + 1] = float(np.max(np.abs(m.eval("closure", q))))
+            q = assemble(m, q[lay.independent], q)
+            q_d = np.asarray(q_d_next).ravel()
+            if progress is not None and k % report_every == 0:
+                progress(t / duration)
+        if progress is not None:
+            progress(1.0)
+        return ClosedLoopResult(case=case, t=np.arange(n) * dt, q_all=out_q, q_u_dot=out_qd,
+                                q_all_d=out_qdes, q_v_d=out_qvd, tau_r=out_tau,
+                                residual=out_res)
+
+
+def stderr_progress(label: str) -> Callable[[float], None]:
+    def show(frac: float) -> None:
+        end = "\n" if frac >= 1.0 else ""
+        print(f"\r  {label}: {100 * frac:5.1f} %", end=end, file=sys.stderr, flush=True)
+    return show
