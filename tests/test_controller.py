@@ -261,11 +261,13 @@ def test_compensation_removes_the_disturbance_effect(short_runs):
     print("\nvalve-error deviation from the undisturbed run (deg): "
           + ", ".join(f"{k} {np.rad2deg(v):.2e}" for k, v in dev.items()))
     assert dev["no-compensation"] > np.deg2rad(0.1)
-    # Vehicle-only compensation cancels J_b^T f_d with the very same expression: bit-level.
+    # Vehicle-only compensation puts -f_d on the hull: F^T [-f_d; 0] = -J_b^T f_d at every
+    # configuration, so it cancels exactly even inside a hold period.
     assert dev["vehicle-compensation"] < 1e-12
-    # The cooperative one cancels it through F^T (F^T)^#_W = I, exact only up to round-off
-    # (~1e-13 N m); the stiff stick phase of the valve friction at the start amplifies that
-    # to ~1e-6 rad over 8 s, still four orders below the uncompensated effect.
+    # The cooperative one cancels through F(q_k)^T (F(q_k)^T)^#_W = I at the sampling instant
+    # only: within each 2 ms hold the configuration moves and the held joint torques no longer
+    # cancel J_b(q)^T f_d exactly (sample-and-hold). That leaves ~1e-6 rad over 8 s, four
+    # orders below the uncompensated effect.
     assert dev["cooperative-compensation"] < 1e-3 * dev["no-compensation"]
 
 
