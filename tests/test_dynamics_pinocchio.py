@@ -32,8 +32,8 @@ from validation.pinocchio_tree import (
     mass_matrix,
     q_r_dot,
     q_r_to_pin,
-    skew,
 )
+from validation.rotations import skew
 
 N_SAMPLES = 60
 SEED = 20240611

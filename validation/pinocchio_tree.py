@@ -25,41 +25,12 @@ import pinocchio as pin
 
 from modeling.params import Arm, Joint, UVMSParams
 
+from .rotations import euler_rate_matrix, rpy_matrix
+
 InertiaKind = Literal["rigid", "buoyancy"]
 
 
 # --------------------------------------------------------------------------- numpy helpers
-
-
-def rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
-    """Fossen zyx: R = Rz(psi) Ry(theta) Rx(phi)."""
-    return rot_z(rpy[2]) @ rot_y(rpy[1]) @ rot_x(rpy[0])
-
-
-def skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def euler_rate_matrix(rpy: np.ndarray) -> np.ndarray:
-    """T(Theta): Theta_dot = T omega_body (Fossen 2011, eq. 2.41)."""
-    phi, theta = rpy[0], rpy[1]
-    sp, cp, ct, tt = np.sin(phi), np.cos(phi), np.cos(theta), np.tan(theta)
-    return np.array([[1.0, sp * tt, cp * tt], [0.0, cp, -sp], [0.0, sp / ct, cp / ct]])
 
 
 def eta_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
