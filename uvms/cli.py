@@ -66,6 +66,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
                    help="output directory (default: out/); results go to DIR/SCENARIO/")
     p.set_defaults(func=_cmd_simulate)
+
+    from validation.report import add_report_parser
+
+    add_report_parser(sub)
     return parser
 
 

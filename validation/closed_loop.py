@@ -17,8 +17,32 @@ from modeling.controller import MODES, build_controller_functions
 from modeling.model import UVMSModel, nominal_friction
 from modeling.plant import plant_step_function
 
-PLANT_SUBSTEPS = 2  # RK4 substeps per controller period (tests check against DOP853)
+MIN_PLANT_SUBSTEPS = 2  # RK4 substeps per controller period (tests check against DOP853)
+# The valve friction at rest acts as a stiff damper (slope T_c/w): its pole
+# -lambda_stick must satisfy lambda_stick * h <= 2.0 (classical RK4 is stable to 2.79 on the
+# real axis) or the plant integrator, not the physics, sets the result.
+STIFF_STEP_LIMIT = 2.0
 DRIFT_LIMIT = 1e-8  # max |g| allowed before projection
+
+
+def stick_pole_estimate(model: UVMSModel) -> float:
+    """Estimate of the fastest stick-friction pole (1/s) along the task:
+    (T_c/w + b) * max J_f M_hat^-1 J_f^T."""
+    from modeling.assembly import task_path
+
+    v = model.params.valve
+    slope = v.coulomb_friction / v.friction_smoothing_speed + v.viscous_friction
+    worst = 0.0
+    for q in task_path(model).q_all:
+        J = np.atleast_2d(model.eval("J_f", q))
+        worst = max(worst, (J @ np.linalg.solve(model.eval("M_hat", q), J.T)).item())
+    return slope * worst
+
+
+def plant_substeps(model: UVMSModel, rate_hz: float) -> int:
+    """Substeps per controller period that keep the RK4 plant inside its stability region."""
+    need = stick_pole_estimate(model) / rate_hz / STIFF_STEP_LIMIT
+    return max(MIN_PLANT_SUBSTEPS, int(np.ceil(need)))
 
 
 @dataclass(frozen=True)
@@ -62,7 +86,8 @@ class ClosedLoop:
     def __init__(self, model: UVMSModel) -> None:
         self.model = model
         self.ctrl = build_controller_functions(model)
-        self.plant_step = plant_step_function(model, PLANT_SUBSTEPS)
+        self.substeps = plant_substeps(model, model.params.controller.rate_hz)
+        self.plant_step = plant_step_function(model, self.substeps)
 
     def run(self, case: ClosedLoopCase,
             progress: Callable[[float], None] | None = None) -> ClosedLoopResult:
@@ -76,6 +101,9 @@ class ClosedLoop:
             if np.any(~np.isfinite(val)) or np.any(val <= 0):
                 raise ValueError(f"{name} must be positive and finite, got {val}")
         rate = p.controller.rate_hz if case.rate_hz is None else case.rate_hz
+        if rate < p.controller.rate_hz and plant_substeps(m, rate) > self.substeps:
+            raise ValueError(f"rate {rate:g} Hz is too slow for {self.substeps} plant substeps "
+                             "(stiff valve friction); build the ClosedLoop for this rate")
         duration = p.task.duration if case.duration is None else case.duration
         dt = 1.0 / rate
         n = round(duration * rate) + 1

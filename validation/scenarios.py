@@ -4,6 +4,7 @@ series per case and a JSON summary."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,6 +18,17 @@ from modeling.summary import VEHICLE_COORDS
 from .closed_loop import ClosedLoop, ClosedLoopCase, ClosedLoopResult
 
 SCENARIO_NAMES = ("valve-turn", "disturbance")
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+def display_path(source: str) -> str:
+    """A parameter path as recorded in outputs: relative to the repository when inside it, so
+    results do not depend on where the checkout lives."""
+    p = Path(source).resolve()
+    try:
+        return p.relative_to(REPO_ROOT).as_posix()
+    except ValueError:
+        return str(p)
 VEHICLE_AXES = ("X", "Y", "Z", "K", "M", "N")  # body force and moment components
 
 
@@ -93,16 +105,19 @@ class ScenarioResult:
 
 
 def run_scenario(model: UVMSModel, name: str, loop: ClosedLoop | None = None,
-                 progress: Callable[[str], Callable[[float], None]] | None = None
-                 ) -> ScenarioResult:
+                 progress: Callable[[str], Callable[[float], None]] | None = None,
+                 duration: float | None = None) -> ScenarioResult:
+    """Run every case of a scenario; ``duration`` shortens each case (tests, quick looks)."""
     loop = loop or ClosedLoop(model)
     results: dict[str, ClosedLoopResult] = {}
     for case in scenario_cases(model, name):
+        if duration is not None:
+            case = dataclasses.replace(case, duration=duration)
         results[case.name] = loop.run(case, progress(f"{name}/{case.name}") if progress
                                       else None)
     summary = {
         "scenario": name,
-        "params": model.params.source,
+        "params": display_path(model.params.source),
         "parameter_hash": model.params.digest,
         "controller_rate_hz": model.params.controller.rate_hz,
         "cases": {n: summarize_case(model, r) for n, r in results.items()},
