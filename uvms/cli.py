@@ -70,6 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
     from validation.report import add_report_parser
 
     add_report_parser(sub)
+
+    from codegen.cli import add_generate_parser
+
+    add_generate_parser(sub)
     return parser
 
 

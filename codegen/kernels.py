@@ -1,0 +1,197 @@
+"""Which Functions become C, with which checks: the data-driven kernel list.
+
+Adding a kernel is one line in ``KERNELS``. Each entry names a Function of the model
+(``build_model(...).functions``) or of the controller (``modeling.controller.
+build_controller_functions(model)``) and, optionally:
+
+* ``singular``: square matrices the Function inverts, each given as the name of a model
+  Function whose inputs are matched to the kernel's inputs by name, with its kind ("general"
+  or "spd"). The kernel gets one extra output per matrix, ``rho_<name>`` in [0, 1]
+  (``singularity_indicator``), and the C API returns UVMS_ERR_NEAR_SINGULAR when it is below
+  UVMS_NEAR_SINGULAR_TOL;
+* ``checks``: domain conditions on finite inputs, failing with UVMS_ERR_INVALID_INPUT;
+* ``chunk_size``: instructions per emitted C function (see ``codegen.emitter.Chunk``).
+
+The kernel Function is the original Function plus these indicator outputs, rebuilt with
+CasADi's common-subexpression elimination (``cse``): the same math with fewer operations. The
+tests compare the generated C with the original, unmodified Functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from modeling.model import UVMSModel
+from modeling.summary import joint_names
+
+
+@dataclass(frozen=True)
+class Check:
+    """A domain condition on a finite input: ``in-><field>[index] <op> <value>`` for one element
+    (``index``) or every element (``index`` None), or membership in ``one_of``."""
+
+    field: str
+    op: str = ">"  # C comparison operator
+    value: float = 0.0
+    index: int | None = None
+    one_of: tuple[float, ...] = ()
+
+    def describe(self) -> str:
+        target = self.field if self.index is None else f"{self.field}[{self.index}]"
+        if self.one_of:
+            return f"{target} is one of {', '.join(f'{v:g}' for v in self.one_of)}"
+        every = "every entry of " if self.index is None else ""
+        return f"{every}{target} {self.op} {self.value:g}"
+
+
+@dataclass(frozen=True)
+class Singular:
+    """A square matrix the kernel inverts: model Function ``matrix`` evaluated at the kernel's
+    inputs (matched by name; ``rename`` maps the matrix Function's input names to the kernel's)."""
+
+    matrix: str
+    kind: str = "general"  # "general" | "spd"
+    rename: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass(frozen=True)
+class KernelSpec:
+    name: str
+    doc: str
+    source: str = "model"  # "model" | "controller"
+    singular: tuple[Singular, ...] = ()
+    checks: tuple[Check, ...] = ()
+    chunk_size: int | None = None  # instructions per emitted C function (None: CHUNK_SIZE)
+
+
+# modeling.controller.MODES (cooperative, non-cooperative, vehicle compensation); a test
+# checks that they agree.
+CONTROLLER_MODES = (0.0, 1.0, 2.0)
+
+G_V = Singular("G_v", "general")
+M_HAT = Singular("M_hat", "spd")
+FRICTION = (Check("valve_friction", ">=", 0.0, 0), Check("valve_friction", ">=", 0.0, 1),
+            Check("valve_friction", ">", 0.0, 2))
+
+KERNELS: tuple[KernelSpec, ...] = (
+    KernelSpec("closure", "Closure residual g(q_all) (paper eq. 1): zero on a closed loop."),
+    KernelSpec("constraint_jacobian", "Constraint Jacobian G = dg/dq_all (paper eq. 2)."),
+    KernelSpec("Lambda", "Lambda: q_all_dot = Lambda q_u_dot (paper eq. 3); solves with G_v.",
+               singular=(G_V,)),
+    KernelSpec("Gamma", "Gamma: q_r_dot = Gamma q_u_dot, the 12 active rows of Lambda.",
+               singular=(G_V,)),
+    KernelSpec("J_f", "J_f: q_v_dot = J_f q_u_dot, the valve row of Lambda.", singular=(G_V,)),
+    KernelSpec("J_b", "J_b: body twist nu = J_b q_u_dot (vehicle rows of F).", singular=(G_V,)),
+    KernelSpec("F", "F: zeta = [nu; q_w_dot; q_c_dot] = F q_u_dot (actuated velocities).",
+               singular=(G_V,)),
+    KernelSpec("M_hat", "Constrained inertia M_hat = F^T M F (paper eq. 8).", singular=(G_V,)),
+    KernelSpec("n_hat", "Constrained bias n_hat = F^T (M F_dot q_u_dot + C zeta + D zeta + g).",
+               singular=(G_V,)),
+    KernelSpec("constrained_forward_dynamics",
+               "Constrained forward dynamics: q_u_ddot = M_hat^-1 (F^T tau_r + J_b^T f_d - "
+               "J_f^T tau_valve - n_hat), and q_all_dot = Lambda q_u_dot.",
+               singular=(G_V, M_HAT), checks=FRICTION),
+    KernelSpec("trajectory_step",
+               "One step of the desired trajectory (DESIGN.md 2.5): integrates q_all_d over dt "
+               "at time t and gives the desired independent velocity q_u_dot_d.",
+               source="controller", singular=(Singular("G_v", rename=(("q_all", "q_all_d"),)),),
+               checks=(Check("dt", ">", 0.0),)),
+    KernelSpec("cooperative_controller",
+               "Cooperative controller (DESIGN.md 2.6): u = K_D e_dot + K_P e, "
+               "tau_r = (F^T)^#_W u + tau_dis with disturbance compensation.",
+               source="controller", singular=(G_V,),
+               checks=(Check("weights", ">", 0.0), Check("mode", one_of=CONTROLLER_MODES)),
+               # 4 chunks: 4 % more instructions than one function, but a Cortex-M4F frame of
+               # about 300 B instead of 560 B, so newlib's sinf range reduction still fits 1 KiB.
+               chunk_size=600),
+)
+
+# Field documentation by input/output name ({joints} etc. are filled from the model layout).
+FIELD_DOCS: dict[str, str] = {
+    "q_all": "all coordinates [{all}] (m, rad)",
+    "q_all_d": "desired all coordinates [{all}] (m, rad)",
+    "q_all_d_next": "desired all coordinates after the step [{all}] (m, rad)",
+    "q_r": "active coordinates [{active}] (m, rad)",
+    "q_u_dot": "independent joint rates [{independent}] (rad/s)",
+    "q_u_dot_d": "desired independent joint rates [{independent}] (rad/s)",
+    "q_u_ddot": "independent joint accelerations [{independent}] (rad/s^2)",
+    "q_all_dot": "rates of all coordinates [{all}] (eta_dot: NED rates, rad/s)",
+    "zeta": "[nu (body twist v, w), q_w_dot, q_c_dot] (m/s, rad/s)",
+    "tau_r": "actuated forces [body wrench X Y Z K M N; joint torques {joints}] (N, N m)",
+    "f_d": "external body wrench on the vehicle [X Y Z K M N] (N, N m)",
+    "valve_friction": "valve friction [coulomb (N m), viscous (N m s/rad), smoothing speed "
+                      "(rad/s, > 0)]",
+    "closure": "g: [eta_w - eta (6, wrapped angles); eta_c* - [x y z psi] (4)] (m, rad)",
+    "constraint_jacobian": "G = dg/dq_all, row-major [equation][coordinate]",
+    "Lambda": "Lambda, row-major [coordinate of q_all][independent joint]",
+    "Gamma": "Gamma, row-major [coordinate of q_r][independent joint]",
+    "J_f": "J_f, the valve row: q_v_dot = J_f . q_u_dot",
+    "J_b": "J_b, row-major [body twist component][independent joint]",
+    "F": "F, row-major [component of zeta][independent joint]",
+    "M_hat": "M_hat, row-major (kg m^2)",
+    "n_hat": "n_hat (N m)",
+    "t": "time since the start of the task (s)",
+    "dt": "integration step (s, > 0)",
+    "kp": "proportional gains K_P on [{independent}] (N m/rad)",
+    "kd": "derivative gains K_D on [{independent}] (N m s/rad)",
+    "weights": "diagonal of W: vehicle axes x y z phi theta psi, then joints {joints} (> 0)",
+    "mode": "controller mode: 0 cooperative, 1 non-cooperative (vehicle thrust zero), "
+            "2 vehicle-only disturbance compensation (UVMS_MODE_*)",
+    "u": "joint-space command u = K_D e_dot + K_P e (N m)",
+    "q_v_d": "desired valve angle (rad)",
+    "rho_G_v": "singularity indicator of G_v, |det| / prod(row norms), in [0, 1]",
+    "rho_M_hat": "singularity indicator of M_hat, det / prod(diagonal), in [0, 1]",
+}
+
+
+def field_doc(name: str, model: UVMSModel) -> str:
+    names = joint_names(model)
+    lay = model.layout
+    fill = {
+        "all": " ".join(names),
+        "active": " ".join(names[i] for i in lay.active),
+        "independent": " ".join(names[i] for i in lay.independent),
+        "joints": " ".join(names[6:lay.n_r]),
+    }
+    return FIELD_DOCS.get(name, name).format(**fill)
+
+
+def singularity_indicator(A: ca.SX, kind: str) -> ca.SX:
+    """rho(A) in [0, 1]; 0 for a singular matrix, 1 for orthogonal rows (general) or a diagonal
+    SPD matrix.
+
+    general: |det A| / prod_i ||row_i||_2 (Hadamard's inequality gives rho <= 1; invariant under
+    row scaling, so mixed units of the equations do not matter; rho^(1/n) <= sigma_min of the
+    row-normalised matrix <= rho n^((n-1)/2)); spd: det A / prod_i A_ii (invariant under the
+    symmetric scaling D A D that a change of units makes).
+    """
+    n = A.shape[0]
+    if A.shape != (n, n):
+        raise ValueError(f"singularity indicator of a non-square {A.shape} matrix")
+    scale = ca.SX(1)
+    for i in range(n):
+        scale = scale * (ca.norm_2(A[i, :]) if kind == "general" else A[i, i])
+    if kind not in ("general", "spd"):
+        raise ValueError(f"unknown matrix kind {kind!r}")
+    return ca.fabs(ca.det(A)) / scale
+
+
+def kernel_function(spec: KernelSpec, f: ca.Function, model: UVMSModel) -> ca.Function:
+    """``f`` with the singularity indicators appended, rebuilt with CSE."""
+    ins = f.sx_in()
+    outs = f.call(ins)
+    names_out = list(f.name_out())
+    by_name = {f.name_in(i): ins[i] for i in range(f.n_in())}
+    for sing in spec.singular:
+        g = model.functions[sing.matrix]
+        rename = dict(sing.rename)
+        try:
+            args = [by_name[rename.get(g.name_in(i), g.name_in(i))] for i in range(g.n_in())]
+        except KeyError as exc:
+            raise ValueError(f"kernel {spec.name}: {sing.matrix} needs input {exc} which "
+                             f"{spec.name} does not have") from None
+        outs.append(singularity_indicator(g.call(args)[0], sing.kind))
+        names_out.append(f"rho_{sing.matrix}")
+    return ca.Function(f.name(), ins, outs, list(f.name_in()), names_out, {"cse": True})
