@@ -170,6 +170,10 @@ def build_kernels(model: UVMSModel, specs: Iterable[KernelSpec] = KERNELS,
     specs = list(specs)
     if any(s.source == "controller" for s in specs):
         sources["controller"], reasons["controller"] = _controller_functions(model)
+    if any(s.source == "fmu" for s in specs):
+        from .fmu.derivatives import fmu_functions
+
+        sources["fmu"] = fmu_functions(model)
     kernels, skipped = [], {}
     for spec in specs:
         fns = sources[spec.source]

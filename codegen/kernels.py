@@ -1,8 +1,9 @@
 """Which Functions become C, with which checks: the data-driven kernel list.
 
 Adding a kernel is one line in ``KERNELS``. Each entry names a Function of the model
-(``build_model(...).functions``) or of the controller (``modeling.controller.
-build_controller_functions(model)``) and, optionally:
+(``build_model(...).functions``), of the controller (``modeling.controller.
+build_controller_functions(model)``) or of the FMUs' directional derivatives
+(``codegen.fmu.derivatives.fmu_functions(model)``) and, optionally:
 
 * ``singular``: square matrices the Function inverts, each given as the name of a model
   Function whose inputs are matched to the kernel's inputs by name, with its kind ("general"
@@ -60,7 +61,7 @@ class Singular:
 class KernelSpec:
     name: str
     doc: str
-    source: str = "model"  # "model" | "controller"
+    source: str = "model"  # "model" | "controller" | "fmu"
     singular: tuple[Singular, ...] = ()
     checks: tuple[Check, ...] = ()
     chunk_size: int | None = None  # instructions per emitted C function (None: CHUNK_SIZE)
@@ -106,6 +107,15 @@ KERNELS: tuple[KernelSpec, ...] = (
                # 4 chunks: 4 % more instructions than one function, but a Cortex-M4F frame of
                # about 300 B instead of 560 B, so newlib's sinf range reduction still fits 1 KiB.
                chunk_size=600),
+    # Directional derivatives of the FMUs (codegen/fmu/derivatives.py); the FMU layer checks
+    # the inputs' domains itself, so no checks here.
+    KernelSpec("plant_dynamics_jvp",
+               "UVMSPlant directional derivative: d(q_u_ddot, q_all_dot) of "
+               "constrained_forward_dynamics along (d_q_all, d_q_u_dot, d_tau_r, d_f_d).",
+               source="fmu", singular=(G_V, M_HAT)),
+    KernelSpec("controller_jvp",
+               "UVMSController directional derivative: d(tau_r, u) of cooperative_controller "
+               "along (d_q_all, d_q_u_dot, d_f_d).", source="fmu", singular=(G_V,)),
 )
 
 # Field documentation by input/output name ({joints} etc. are filled from the model layout).
@@ -141,6 +151,14 @@ FIELD_DOCS: dict[str, str] = {
             "2 vehicle-only disturbance compensation (UVMS_MODE_*)",
     "u": "joint-space command u = K_D e_dot + K_P e (N m)",
     "q_v_d": "desired valve angle (rad)",
+    "d_q_all": "seed: direction in q_all [{all}]",
+    "d_q_u_dot": "seed: direction in q_u_dot [{independent}]",
+    "d_tau_r": "seed: direction in tau_r [X Y Z K M N; {joints}] (plant_dynamics_jvp); "
+               "directional derivative of tau_r (controller_jvp)",
+    "d_f_d": "seed: direction in f_d [X Y Z K M N]",
+    "d_q_u_ddot": "directional derivative of q_u_ddot [{independent}]",
+    "d_q_all_dot": "directional derivative of q_all_dot [{all}]",
+    "d_u": "directional derivative of u [{independent}]",
     "rho_G_v": "singularity indicator of G_v, |det| / prod(row norms), in [0, 1]",
     "rho_M_hat": "singularity indicator of M_hat, det / prod(diagonal), in [0, 1]",
 }

@@ -57,6 +57,11 @@ def samplers(model: UVMSModel) -> dict[str, Sampler]:
         "mode": lambda rng, q: np.array([float(rng.integers(0, 3))]),
         "t": lambda rng, q: np.array([rng.uniform(0.0, _task_duration(model))]),
         "dt": lambda rng, q: np.array([1.0 / p.controller.rate_hz * rng.uniform(0.5, 2.0)]),
+        # Seeds of the FMUs' directional derivatives (codegen/fmu/derivatives.py).
+        "d_q_all": lambda rng, q: rng.normal(0.0, 1.0, lay.n_all),
+        "d_q_u_dot": lambda rng, q: rng.normal(0.0, 1.0, lay.n_w),
+        "d_tau_r": lambda rng, q: rng.normal(0.0, 1.0, lay.n_r),
+        "d_f_d": lambda rng, q: rng.normal(0.0, 1.0, 6),
     }
 
 

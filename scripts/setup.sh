@@ -39,6 +39,7 @@ if [ "$MODE" = "--test" ]; then
     [ -e /usr/lib/arm-none-eabi/newlib/thumb/v7e-m+fp/hard/libm.a ] \
         || missing+=(libnewlib-arm-none-eabi)
     command -v valgrind >/dev/null 2>&1 || missing+=(valgrind)
+    command -v cmake >/dev/null 2>&1 || missing+=(cmake)
     [ ${#missing[@]} -eq 0 ] || apt_install "${missing[@]}"
     EXTRAS="validation,dev"
 else

@@ -74,6 +74,10 @@ def build_parser() -> argparse.ArgumentParser:
     from codegen.cli import add_generate_parser
 
     add_generate_parser(sub)
+
+    from codegen.fmu.cli import add_fmu_parsers
+
+    add_fmu_parsers(sub)
     return parser
 
 

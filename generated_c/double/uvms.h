@@ -20,5 +20,7 @@
 #include "uvms_constrained_forward_dynamics.h"
 #include "uvms_trajectory_step.h"
 #include "uvms_cooperative_controller.h"
+#include "uvms_plant_dynamics_jvp.h"
+#include "uvms_controller_jvp.h"
 
 #endif /* UVMS_H */

@@ -1,0 +1,102 @@
+"""``uvms fmu`` and ``uvms cosim``: registered on the uvms command by ``add_fmu_parsers``.
+
+``uvms fmu`` builds the four FMUs from generated_c/ and validates each with fmpy;
+``uvms cosim`` runs the co-simulation check (validation/cosim.py, imported when it runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from modeling.params import DEFAULT_PARAMS_PATH, load_params
+
+from . import FMI_VERSIONS
+
+
+def _params_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--params", type=Path, default=DEFAULT_PARAMS_PATH, metavar="FILE",
+                   help=f"parameter file (default: {DEFAULT_PARAMS_PATH.name} in params/)")
+
+
+def _fmi_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fmi", choices=(*FMI_VERSIONS, "both"), default="both",
+                   help="FMI version(s) (default: both)")
+
+
+def add_fmu_parsers(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``fmu`` and ``cosim`` on an argparse sub-parser set (as uvms/cli.py does)."""
+    p = subparsers.add_parser(
+        "fmu", help="build the UVMSPlant and UVMSController FMUs from generated_c/",
+        description="Build UVMSPlant and UVMSController as FMI 2.0 and FMI 3.0 FMUs (each with "
+                    "Co-Simulation and Model Exchange) from generated_c/ in place, and "
+                    "validate them with fmpy. Run `uvms generate` first after changing the "
+                    "parameter file.")
+    _params_arg(p)
+    p.add_argument("--out", type=Path, default=Path("out/fmu"), metavar="DIR",
+                   help="output directory (default: out/fmu); FMUs go to DIR/<2.0|3.0>/")
+    _fmi_arg(p)
+    p.set_defaults(func=cmd_fmu)
+
+    from validation.scenarios import SCENARIO_NAMES
+
+    p = subparsers.add_parser(
+        "cosim", help="co-simulate the FMUs and compare with the Python closed loop",
+        description="Run every case of a scenario through UVMSController + UVMSPlant "
+                    "(fmpy-driven master at the controller rate) and through the Python "
+                    "reference (validation.closed_loop), print the maximum differences, write "
+                    "an overlay figure and exit 1 beyond the tolerance. The FMUs are taken from "
+                    "DIR/fmu when they match the model, else built there.")
+    p.add_argument("--scenario", required=True, choices=SCENARIO_NAMES)
+    _params_arg(p)
+    p.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
+                   help="output directory (default: out/); writes DIR/cosim/SCENARIO.png and "
+                        ".json, FMUs in DIR/fmu/")
+    _fmi_arg(p)
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="shorten every case to S seconds (default: the task duration)")
+    p.set_defaults(func=_cmd_cosim)
+
+
+def _log(msg: str) -> None:
+    print(f"uvms fmu: {msg}", file=sys.stderr, flush=True)
+
+
+def cmd_fmu(args: argparse.Namespace) -> int:
+    from fmpy.validation import validate_fmu
+
+    from modeling.model import build_model
+    from validation.closed_loop import plant_substeps  # the stiffness rule of the reference
+
+    from .build import FMUBuildError, build_fmus
+
+    t0 = time.perf_counter()
+    params = load_params(args.params)
+    model = build_model(params)
+    substeps = plant_substeps(model, params.controller.rate_hz)
+    versions = FMI_VERSIONS if args.fmi == "both" else (args.fmi,)
+    try:
+        built = build_fmus(model, args.out, substeps, versions=versions, log=_log)
+    except FMUBuildError as exc:
+        print(f"uvms: error: {exc}", file=sys.stderr)
+        return 1
+    bad = 0
+    print(f"FMUs from {params.source} ({substeps} RK4 substeps per "
+          f"{1e3 / params.controller.rate_hz:g} ms period in co-simulation)")
+    for b in built:
+        problems = validate_fmu(str(b.path))
+        bad += bool(problems)
+        print(f"  {b.path}  FMI {b.fmi_version} CS+ME  token {b.token}")
+        print(f"    fmpy validate_fmu: {'no problems' if not problems else '; '.join(problems)}")
+        for w in b.warnings:
+            print(f"    compiler: {w}")
+    print(f"  {len(built)} FMUs in {time.perf_counter() - t0:.1f} s")
+    return 1 if bad else 0
+
+
+def _cmd_cosim(args: argparse.Namespace) -> int:
+    from validation.cosim import cmd_cosim
+
+    return cmd_cosim(args)

@@ -1,0 +1,116 @@
+"""Co-simulation of UVMSController + UVMSPlant (fmpy-driven master at the controller rate)
+against the Python closed-loop reference, for the cooperative valve turn and the disturbance
+scenario (shortened), and the uvms fmu / uvms cosim commands."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from codegen.fmu.build import DEFAULT_GENERATED
+from codegen.fmu.cli import add_fmu_parsers
+from modeling import build_model, load_params
+from validation.closed_loop import ClosedLoop
+from validation.cosim import (
+    FMI_CHOICES,
+    TOLERANCES,
+    compare,
+    ensure_fmus,
+    overlay_figure,
+    run_cosim,
+    run_cosim_scenario,
+)
+from validation.scenarios import scenario_cases
+
+GENERATED = DEFAULT_GENERATED
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_model(load_params())
+
+
+@pytest.fixture(scope="module")
+def out_dir(tmp_path_factory):
+    return tmp_path_factory.getbasetemp() / "uvms-out"
+
+
+@pytest.fixture(scope="module")
+def fmus(model, out_dir):
+    return ensure_fmus(model, out_dir / "fmu", FMI_CHOICES, generated=GENERATED)
+
+
+@pytest.fixture(scope="module")
+def loop(model):
+    return ClosedLoop(model)
+
+
+def _case(model, scenario: str, name: str, duration: float):
+    case = next(c for c in scenario_cases(model, scenario) if c.name == name)
+    return dataclasses.replace(case, duration=duration)
+
+
+@pytest.mark.parametrize("version", FMI_CHOICES)
+def test_cooperative_valve_turn_matches_the_reference(model, fmus, loop, version):
+    case = _case(model, "valve-turn", "cooperative", 6.0)
+    ref = loop.run(case)
+    res = run_cosim(model, fmus[version]["UVMSPlant"], fmus[version]["UVMSController"], case,
+                    version)
+    c = compare(model, ref, res)
+    assert c.passed, c.max_diff
+    for key, tol in TOLERANCES.items():
+        assert c.max_diff[key] <= tol, key
+    # The valve really turns (45 deg + ramp + cruise) and the vehicle takes part of the load.
+    assert np.rad2deg(res.q_v[-1] - res.q_v[0]) > 10.0
+    assert np.max(np.abs(res.tau_r[:, :6])) > 0.1
+
+
+def test_disturbance_scenario_matches_the_reference(model, fmus, tmp_path):
+    report = run_cosim_scenario(model, "disturbance", fmus, duration=2.0)
+    assert {c.case for c in report.comparisons} == {
+        "no-compensation", "vehicle-compensation", "cooperative-compensation"}
+    assert len(report.comparisons) == 3 * len(FMI_CHOICES)
+    assert report.passed, report.table()
+    # Compensation changes the efforts (the disturbance is really applied and estimated).
+    a = report.cosims[("no-compensation", "2.0")].tau_r
+    b = report.cosims[("vehicle-compensation", "2.0")].tau_r
+    assert np.max(np.abs(a[:, :2] - b[:, :2])) > 10.0
+    fig = overlay_figure(model, report, tmp_path / "disturbance.png")
+    assert fig.stat().st_size > 10_000
+
+
+def test_the_comparison_detects_a_changed_gain(model, fmus, loop):
+    case = _case(model, "valve-turn", "cooperative", 1.0)
+    res = run_cosim(model, fmus["2.0"]["UVMSPlant"], fmus["2.0"]["UVMSController"], case)
+    changed = dataclasses.replace(case, kp=np.array(model.params.controller.kp) * 1.0001)
+    c = compare(model, loop.run(changed), res)
+    assert not c.passed
+    assert c.max_diff["q_all"] > TOLERANCES["q_all"]
+
+
+def _uvms(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="uvms")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_fmu_parsers(sub)
+    args = parser.parse_args(argv)
+    return int(args.func(args))
+
+
+def test_uvms_cosim_command(model, fmus, out_dir, capsys):
+    assert _uvms(["cosim", "--scenario", "valve-turn", "--duration", "0.5", "--out",
+                  str(out_dir)]) == 0
+    text = capsys.readouterr().out
+    assert "non-cooperative" in text and "cooperative" in text and "FAIL" not in text
+    summary = json.loads((out_dir / "cosim" / "valve-turn.json").read_text())
+    assert summary["passed"] and len(summary["cases"]) == 2 * len(FMI_CHOICES)
+    assert (out_dir / "cosim" / "valve-turn.png").stat().st_size > 10_000
+
+
+def test_uvms_fmu_command_builds_and_validates(fmus, out_dir, capsys):
+    assert _uvms(["fmu", "--out", str(out_dir / "fmu")]) == 0
+    text = capsys.readouterr().out
+    assert text.count("fmpy validate_fmu: no problems") == 4
