@@ -28,7 +28,7 @@ from codegen.fmu.build import (
 from modeling import build_model, load_params
 from modeling.params import DEFAULT_PARAMS_PATH
 from modeling.params import load_params as load
-from validation.closed_loop import plant_substeps
+from modeling.plant import plant_substeps
 from validation.cosim import FMI_CHOICES, ensure_fmus
 
 GENERATED = DEFAULT_GENERATED

@@ -15,34 +15,10 @@ import numpy as np
 from modeling.assembly import assemble, start_configuration
 from modeling.controller import MODES, build_controller_functions
 from modeling.model import UVMSModel, nominal_friction
-from modeling.plant import plant_step_function
+from modeling.plant import plant_step_function, plant_substeps
 
-MIN_PLANT_SUBSTEPS = 2  # RK4 substeps per controller period (tests check against DOP853)
-# The valve friction at rest acts as a stiff damper (slope T_c/w): its pole
-# -lambda_stick must satisfy lambda_stick * h <= 2.0 (classical RK4 is stable to 2.79 on the
-# real axis) or the plant integrator, not the physics, sets the result.
-STIFF_STEP_LIMIT = 2.0
 DRIFT_LIMIT = 1e-8  # max |g| allowed before projection
 
-
-def stick_pole_estimate(model: UVMSModel) -> float:
-    """Estimate of the fastest stick-friction pole (1/s) along the task:
-    (T_c/w + b) * max J_f M_hat^-1 J_f^T."""
-    from modeling.assembly import task_path
-
-    v = model.params.valve
-    slope = v.coulomb_friction / v.friction_smoothing_speed + v.viscous_friction
-    worst = 0.0
-    for q in task_path(model).q_all:
-        J = np.atleast_2d(model.eval("J_f", q))
-        worst = max(worst, (J @ np.linalg.solve(model.eval("M_hat", q), J.T)).item())
-    return slope * worst
-
-
-def plant_substeps(model: UVMSModel, rate_hz: float) -> int:
-    """Substeps per controller period that keep the RK4 plant inside its stability region."""
-    need = stick_pole_estimate(model) / rate_hz / STIFF_STEP_LIMIT
-    return max(MIN_PLANT_SUBSTEPS, int(np.ceil(need)))
 
 
 @dataclass(frozen=True)

@@ -42,9 +42,10 @@ from pathlib import Path
 import numpy as np
 
 from modeling.model import UVMSModel, nominal_friction
+from modeling.plant import plant_substeps
 from modeling.summary import joint_names
 
-from .closed_loop import ClosedLoop, ClosedLoopCase, ClosedLoopResult, plant_substeps
+from .closed_loop import ClosedLoop, ClosedLoopCase, ClosedLoopResult
 from .scenarios import SCENARIO_NAMES, scenario_cases
 
 # Maximum allowed |FMU co-simulation - Python reference| over all samples (module docstring).

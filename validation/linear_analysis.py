@@ -47,9 +47,8 @@ import numpy as np
 from modeling.assembly import assemble, task_path
 from modeling.controller import MODES, build_controller_functions
 from modeling.model import UVMSModel, nominal_friction
-from modeling.plant import plant_step_function
+from modeling.plant import MIN_PLANT_SUBSTEPS, plant_step_function
 
-from .closed_loop import MIN_PLANT_SUBSTEPS
 from .scenarios import actuator_names
 
 FRICTION_CASES = ("stick", "slide", "off")

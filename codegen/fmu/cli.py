@@ -68,7 +68,7 @@ def cmd_fmu(args: argparse.Namespace) -> int:
     from fmpy.validation import validate_fmu
 
     from modeling.model import build_model
-    from validation.closed_loop import plant_substeps  # the stiffness rule of the reference
+    from modeling.plant import plant_substeps
 
     from .build import FMUBuildError, build_fmus
 
