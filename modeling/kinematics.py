@@ -158,8 +158,8 @@ def derive_scene(params: UVMSParams) -> Scene:
     c, s = np.cos(st.q_v), np.sin(st.q_v)
     Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     q_all = np.concatenate([p_OB, st.vehicle_rpy, st.q_w, st.q_c, [st.q_v]])
-    return Scene(valve_centre=centre, valve_base_rotation=R_OV @ Rz.T,
-                 clamp_rotation=R_OB @ R_BC, start_q_all=q_all)
+    return Scene(valve_centre=centre, valve_base_rotation=sp.snap_rotation(R_OV @ Rz.T),
+                 clamp_rotation=sp.snap_rotation(R_OB @ R_BC), start_q_all=q_all)
 
 
 @dataclass
@@ -191,21 +191,25 @@ def _pose_through_working_arm(params: UVMSParams, scene: Scene, q_w: SX, q_v: SX
     return R_OB, p_OE - R_OB @ p_BE
 
 
-def _clamp_equations_source(params: UVMSParams, scene: Scene, eta: SX, q_c: SX) -> SX:
+def _clamp_equations_source(params: UVMSParams, scene: Scene, eta: SX, q_c: SX,
+                            wrap: bool = True) -> SX:
     """eta_c* = [x y z psi] of the vehicle reached from the pipe grip through the clamping arm.
 
     Position: the vehicle origin that puts the clamp point at the origin of {O} given the
     vehicle's actual attitude, -R(eta) p_BC(q_c). Yaw: psi plus the yaw error of the clamp frame
     against its start value. The clamp thus holds a point and a heading (4 equations, paper
     eq. 1); its roll and pitch are left to the working-arm equations. For the default planar
-    layout this equals rebuilding the vehicle pose from a fixed grip frame.
+    layout this equals rebuilding the vehicle pose from a fixed grip frame. With wrap=False the
+    yaw error is left unwrapped: the same function up to 2*pi branches, with the same derivative.
     """
     _, R_BC, p_BC = arm_chain(params.clamping, q_c)
     R_OB = sp.rpy_matrix(eta[3:6])
     R_OC = R_OB @ R_BC
     R0 = scene.clamp_rotation
     yaw0 = float(np.arctan2(R0[1, 0], R0[0, 0]))
-    yaw_error = sp.wrap_angle(ca.atan2(R_OC[1, 0], R_OC[0, 0]) - yaw0)
+    yaw_error = ca.atan2(R_OC[1, 0], R_OC[0, 0]) - yaw0
+    if wrap:
+        yaw_error = sp.wrap_angle(yaw_error)
     return ca.vertcat(-R_OB @ p_BC, eta[5] - yaw_error)
 
 
@@ -225,7 +229,17 @@ def build_kinematics(params: UVMSParams, scene: Scene) -> KinematicsSX:
         eta_c[0:3] - eta[0:3],
         sp.wrap_angle(eta_c[3] - eta[5]),
     )
-    G = ca.jacobian(g, q_all)
+    # Every Jacobian is taken of the unwrapped closure: wrap_angle has derivative 1, but
+    # differentiating atan2(sin a, cos a) symbolically would make each Jacobian evaluate the
+    # closure's atan2/asin and the sine and cosine of every angle difference (15 extra libm
+    # calls per controller step) only to multiply by cos^2 a + sin^2 a = 1.
+    eta_c_smooth = _clamp_equations_source(params, scene, eta, q_c, wrap=False)
+    g_smooth = ca.vertcat(
+        eta_w - eta,
+        eta_c_smooth[0:3] - eta[0:3],
+        eta_c_smooth[3] - eta[5],
+    )
+    G = ca.jacobian(g_smooth, q_all)
 
     # Structured elimination (DESIGN.md 2.3). With g1 = eta_w(q_w, q_v) - eta and
     # g2 = h(eta, q_c) (4 clamp equations):
@@ -233,7 +247,7 @@ def build_kinematics(params: UVMSParams, scene: Scene) -> KinematicsSX:
     #   H_c q_c_dot + H_eta a q_v_dot = -H_eta A_w q_w_dot,
     # so G_v^-1 reduces to one 4x4 solve with K = [H_c, H_eta a]. This equals
     # P [I; -G_v^-1 G_u] exactly; tests compare it with the dense formula.
-    g2 = g[6:10]
+    g2 = g_smooth[6:10]
     A_w = ca.jacobian(eta_w, q_w)
     a = ca.jacobian(eta_w, q_v)
     H_eta = ca.jacobian(g2, eta)

@@ -40,16 +40,39 @@ def rpy_matrix(rpy: SX | np.ndarray) -> SX:
     return rot_z(rpy[2]) @ rot_y(rpy[1]) @ rot_x(rpy[0])
 
 
+def snap_rotation(R: np.ndarray, tol: float = 1e-14) -> np.ndarray:
+    """R with entries within tol of 0 or +-1 made exact.
+
+    Constant frames such as rpy = [pi, 0, 0] evaluate to entries like 1.2e-16; left in, each
+    one costs symbolic multiplications in every expression through that frame (and in the
+    generated C), for a rotation that differs from the exact one by 1e-16 rad.
+    """
+    R = np.array(R, dtype=float)
+    R[np.abs(R) < tol] = 0.0
+    unit = np.abs(np.abs(R) - 1.0) < tol
+    R[unit] = np.sign(R[unit])
+    return R
+
+
 def constant_rpy_matrix(rpy: np.ndarray) -> np.ndarray:
     """Numeric zyx rotation, evaluated once so constant frames do not cost symbolic work."""
-    return np.array(ca.DM(rpy_matrix(ca.DM(rpy))))
+    return snap_rotation(np.array(ca.DM(rpy_matrix(ca.DM(rpy)))))
 
 
 def axis_angle(axis: np.ndarray, q: SX) -> SX:
-    """Rodrigues rotation about a constant unit axis."""
-    k = ca.DM(np.asarray(axis, dtype=float))
-    K = skew(k)
-    return ca.DM.eye(3) + ca.sin(q) * K + (1 - ca.cos(q)) * (K @ K)
+    """Rotation about a constant unit axis: rot_x/y/z (or its transpose) for a signed
+    coordinate axis, else Rodrigues' c I + s [k]x + (1 - c) k k^T (no 1 - (1 - cos q) terms
+    on the diagonal, which CasADi would not simplify)."""
+    k = np.asarray(axis, dtype=float)
+    for i, rot in enumerate((rot_x, rot_y, rot_z)):
+        e = np.zeros(3)
+        e[i] = 1.0
+        for sign in (1.0, -1.0):
+            if np.array_equal(k, sign * e):
+                return rot(q) if sign > 0 else rot(q).T
+    c, s = ca.cos(q), ca.sin(q)
+    kd = ca.DM(k)
+    return c * ca.DM.eye(3) + s * skew(kd) + (1 - c) * ca.DM(np.outer(k, k))
 
 
 def rpy_from_matrix(R: SX) -> SX:

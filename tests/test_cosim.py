@@ -24,6 +24,7 @@ from validation.cosim import (
     run_cosim,
     run_cosim_scenario,
 )
+from validation.report import cosim_section_html
 from validation.scenarios import scenario_cases
 
 GENERATED = DEFAULT_GENERATED
@@ -101,13 +102,26 @@ def _uvms(argv: list[str]) -> int:
 
 
 def test_uvms_cosim_command(model, fmus, out_dir, capsys):
+    # A report written before the check (as the main job does): cosim fills its section 5.
+    head, tail = "<html><body><h1>earlier report</h1>\n", "</body></html>\n"
+    (out_dir / "report.html").write_text(head + cosim_section_html(out_dir) + tail)
+    assert "Not run for this output directory" in (out_dir / "report.html").read_text()
     assert _uvms(["cosim", "--scenario", "valve-turn", "--duration", "0.5", "--out",
                   str(out_dir)]) == 0
     text = capsys.readouterr().out
     assert "non-cooperative" in text and "cooperative" in text and "FAIL" not in text
+    assert "updated" in text and "report.html" in text
     summary = json.loads((out_dir / "cosim" / "valve-turn.json").read_text())
     assert summary["passed"] and len(summary["cases"]) == 2 * len(FMI_CHOICES)
     assert (out_dir / "cosim" / "valve-turn.png").stat().st_size > 10_000
+    page = (out_dir / "report.html").read_text()
+    assert page.startswith(head) and page.endswith(tail)
+    assert "Not run" not in page and "valve-turn: passed" in page
+    assert '<img src="cosim/valve-turn.png"' in page
+    section = page[page.index("5. FMU co-simulation check"):]
+    assert section.count("<tr><td>cooperative</td>") == len(FMI_CHOICES)
+    assert section.count("<tr><td>non-cooperative</td>") == len(FMI_CHOICES)
+    assert "<td>ok</td>" in section and "<td>FAIL</td>" not in section
 
 
 def test_uvms_fmu_command_builds_and_validates(fmus, out_dir, capsys):

@@ -22,6 +22,7 @@ from validation.cosim import (
     plant_reference_me,
     reference_dir,
     simulate_reference,
+    zero_round_off_columns,
 )
 
 GENERATED = DEFAULT_GENERATED
@@ -75,7 +76,7 @@ def test_references_are_current(model):
     for (name, kind), ref in fresh.items():
         for v in FMI_CHOICES:
             stored = read_csv(str(reference_dir(v, kind, name) / f"{name}_ref.csv"))
-            assert _max_diff(stored, ref) == 0.0, STALE
+            assert _max_diff(stored, zero_round_off_columns(ref)) == 0.0, STALE
     inp = read_csv(str(reference_dir("2.0", "cs", "UVMSPlant") / "UVMSPlant_in.csv"))
     assert np.array_equal(inp, plant_reference_input(model)), STALE
 

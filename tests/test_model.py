@@ -174,3 +174,31 @@ def test_uvms_model_command_prints_summary():
                           text=True, timeout=300)
     assert text.returncode == 0
     assert "cond(G_v) along the valve task" in text.stdout
+
+
+@pytest.mark.parametrize("axis", [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0],
+                                  [0.0, 0.35, 1.0], [0.3, -0.5, 0.8]])
+def test_axis_angle_is_the_rotation_about_the_axis(axis):
+    import casadi as ca
+    from scipy.spatial.transform import Rotation
+
+    from modeling import spatial as sp
+
+    k = np.asarray(axis) / np.linalg.norm(axis)
+    q = ca.SX.sym("q")
+    f = ca.Function("R", [q], [sp.axis_angle(k, q)])
+    for angle in (-2.9, -0.4, 0.0, 0.7, 3.1):
+        expected = Rotation.from_rotvec(k * angle).as_matrix()
+        assert np.abs(np.array(f(angle)) - expected).max() < 1e-15
+
+
+def test_constant_frames_are_exact_where_they_should_be():
+    from modeling import spatial as sp
+
+    R = sp.constant_rpy_matrix(np.array([np.pi, 0.0, np.pi / 2]))
+    assert set(np.unique(R)) <= {-1.0, 0.0, 1.0}  # no 1e-16 entries left to multiply
+    assert np.abs(R @ R.T - np.eye(3)).max() == 0.0
+    generic = sp.constant_rpy_matrix(np.array([0.3, -0.2, 1.1]))
+    c1, s1 = np.cos(0.3), np.sin(0.3)
+    assert np.abs(generic[2, 1:] - np.cos(-0.2) * np.array([s1, c1])).max() < 1e-15
+    assert np.abs(generic @ generic.T - np.eye(3)).max() < 1e-15

@@ -94,6 +94,8 @@ def test_html_references_every_figure_and_holds_the_tables(cli_report, model):
     for j in ("W1", "W2", "W3", "C1", "C2", "C3"):
         assert f"<td>{j}</td>" in page
     assert "change coop vs non-coop" in page
+    # No co-simulation results in this directory yet: the section says how to add them.
+    assert "5. FMU co-simulation check" in page and "Not run for this output directory" in page
     assert re.search(r"\d{4}-\d{2}-\d{2}", page) is None  # no dates
     md = (cli_report / "summary.md").read_text()
     assert "| W1 |" in md and "spectral radius" in md

@@ -511,6 +511,13 @@ def cmd_cosim(args: object) -> int:
           f"{len(next(iter(report.references.values())).t)} samples per case")
     print(report.table())
     print(f"wrote {fig}\nwrote {js}")
+    from .report import refresh_cosim_section
+
+    html_path = refresh_cosim_section(out)
+    if html_path is not None:
+        print(f"updated {html_path} (section 5, FMU co-simulation check)")
+    else:
+        print(f"no report in {out}: `uvms report --out {out}` includes these results")
     if not report.passed:
         print("uvms cosim: FAILED: differences beyond the tolerance", file=sys.stderr)
         return 1
@@ -649,6 +656,20 @@ def _write_opt(path: Path, step: float, rel_tol: float) -> None:
                     f"RelTol,{rel_tol!r}\n")
 
 
+ROUND_OFF_COLUMN = 1e-14  # a reference column whose |values| all stay below this is zero
+
+
+def zero_round_off_columns(ref: np.ndarray) -> np.ndarray:
+    """Columns that are zero up to round-off (e.g. the pitch of the planar task, ~1e-33) are
+    stored as exact zeros: fmpy's band check scales its band with the column's range, so
+    round-off in the reference would be compared against different round-off in the FMU."""
+    ref = ref.copy()
+    for n in ref.dtype.names[1:]:
+        if np.all(np.abs(ref[n]) < ROUND_OFF_COLUMN):
+            ref[n] = 0.0
+    return ref
+
+
 def write_references(model: UVMSModel, root: Path = REFERENCE_ROOT) -> list[Path]:
     """Write <model>_ref.csv, _ref.opt (and _in.csv for the plant) for every FMU, FMI version
     and interface, plus a README naming the parameter file."""
@@ -665,7 +686,7 @@ def write_references(model: UVMSModel, root: Path = REFERENCE_ROOT) -> list[Path
         for (name, kind), (ref, step, tol) in data.items():
             d = reference_dir(v, kind, name, root)
             d.mkdir(parents=True, exist_ok=True)
-            write_csv(str(d / f"{name}_ref.csv"), ref)
+            write_csv(str(d / f"{name}_ref.csv"), zero_round_off_columns(ref))
             _write_opt(d / f"{name}_ref.opt", step, tol)
             written += [d / f"{name}_ref.csv", d / f"{name}_ref.opt"]
             if name == "UVMSPlant":
@@ -686,6 +707,9 @@ def write_references(model: UVMSModel, root: Path = REFERENCE_ROOT) -> list[Path
         "* UVMSPlant, model exchange: DOP853 at rtol 1e-11 (modeling.plant.simulate);\n"
         "* UVMSController: trajectory_step and cooperative_controller with the default inputs\n"
         "  (the robot held at the start posture), sampled at the StepSize.\n\n"
+        f"Columns that are zero up to round-off (all |values| < {ROUND_OFF_COLUMN:g}) are stored\n"
+        "as exact zeros: fmpy's band check scales with a column's range and would otherwise\n"
+        "compare round-off with round-off.\n\n"
         "tests/test_fmu_reference.py simulates every FMU with fmpy under these settings and\n"
         "compares. Regenerate after changing the model or the parameter file:\n\n"
         "    .venv/bin/python -m validation.cosim --write-references\n\n"

@@ -680,6 +680,66 @@ def _linear_notes(model: UVMSModel, a: LinearAnalysis) -> list[str]:
     ]
 
 
+COSIM_BEGIN = "<!-- uvms cosim: begin -->"
+COSIM_END = "<!-- uvms cosim: end -->"
+COSIM_KEYS = ("q_all", "q_u_dot", "tau_r", "residual", "valve")
+
+
+def cosim_section_html(out_dir: Path) -> str:
+    """Section 5 of report.html: what `uvms cosim --out out_dir` left in out_dir/cosim/ (one
+    <scenario>.json summary + <scenario>.png overlay per scenario), between markers so that
+    `uvms cosim` can replace it in a report written earlier (``refresh_cosim_section``)."""
+    d = out_dir / "cosim"
+    runs = []
+    for js in sorted(d.glob("*.json")) if d.is_dir() else []:
+        try:
+            summary = json.loads(js.read_text())
+            cases = summary["cases"]
+            tol = summary["tolerances"]
+        except (ValueError, KeyError, TypeError):
+            continue  # not a co-simulation summary
+        runs.append((js.stem, summary, cases, tol))
+    parts = [COSIM_BEGIN, "\n<h2>5. FMU co-simulation check</h2>\n"]
+    if not runs:
+        parts.append('<p class="note">Not run for this output directory: <code>uvms cosim '
+                     "--scenario valve-turn|disturbance --out DIR</code> runs UVMSController + "
+                     "UVMSPlant against the Python closed loop and adds the overlay here.</p>\n")
+    for scenario, summary, cases, tol in runs:
+        verdict = "passed" if summary.get("passed") else "FAILED"
+        parts.append(f"<h3>{html.escape(scenario)}: {verdict}</h3>\n")
+        png = d / f"{scenario}.png"
+        if png.is_file():
+            cap = html.escape(f"Co-simulation {scenario}: FMUs (dashed) over the Python "
+                              "reference (thick), and their differences")
+            parts.append(f'<figure id="cosim_{html.escape(scenario)}"><img src="cosim/'
+                         f'{html.escape(png.name)}" alt="{cap}"><figcaption>{cap}'
+                         "</figcaption></figure>\n")
+        rows = [[str(c["case"]), str(c["fmi_version"]),
+                 *(f"{float(c['max_diff'][k]):.2e}" for k in COSIM_KEYS),
+                 f"{float(c['cosim_seconds']):.3f}", "ok" if c["passed"] else "FAIL"]
+                for c in cases]
+        rows.append(["tolerance", "", *(f"{float(tol[k]):.0e}" if k in tol else "-"
+                                        for k in COSIM_KEYS), "", ""])
+        parts.append(Table(f"{scenario}: max |FMU - Python reference|",
+                           ["case", "FMI", *COSIM_KEYS, "co-sim s", "result"], rows).html())
+    parts.append(COSIM_END + "\n")
+    return "".join(parts)
+
+
+def refresh_cosim_section(out_dir: Path) -> Path | None:
+    """Replace the co-simulation section of out_dir/report.html with the current results;
+    None when there is no report there (or it has no section to replace)."""
+    path = out_dir / "report.html"
+    if not path.is_file():
+        return None
+    text = path.read_text()
+    i, j = text.find(COSIM_BEGIN), text.find(COSIM_END)
+    if i < 0 or j < i:
+        return None
+    path.write_text(text[:i] + cosim_section_html(out_dir) + text[j + len(COSIM_END) + 1:])
+    return path
+
+
 def render_html(model: UVMSModel, data: dict[str, ScenarioData], a: LinearAnalysis,
                 tables: dict[str, list[Table]], figures: dict[str, Path], out_dir: Path,
                 notes: list[str]) -> Path:
@@ -719,6 +779,7 @@ def render_html(model: UVMSModel, data: dict[str, ScenarioData], a: LinearAnalys
         _figure_html("task_eigenvalues", figures["task_eigenvalues"], out_dir),
         _figure_html("kd_margin", figures["kd_margin"], out_dir),
         *(t.html() for t in tables["margins"]),
+        cosim_section_html(out_dir),
         "</body>\n</html>\n",
     ]
     path = out_dir / "report.html"

@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvms_Gamma (number of double). */
-#define UVMS_GAMMA_SZ_W 172
+#define UVMS_GAMMA_SZ_W 130
 /** Number of input / output values (sizes of the packed structs in double). */
 #define UVMS_GAMMA_N_IN 13
 #define UVMS_GAMMA_N_OUT 37
@@ -43,7 +43,7 @@ typedef struct uvms_Gamma_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 1527 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 909 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvms_constraint_jacobian (number of double). */
-#define UVMS_CONSTRAINT_JACOBIAN_SZ_W 130
+#define UVMS_CONSTRAINT_JACOBIAN_SZ_W 77
 /** Number of input / output values (sizes of the packed structs in double). */
 #define UVMS_CONSTRAINT_JACOBIAN_N_IN 13
 #define UVMS_CONSTRAINT_JACOBIAN_N_OUT 130
@@ -39,7 +39,7 @@ typedef struct uvms_constraint_jacobian_work {
  * in->q_all: all coordinates [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve] (m, rad)
  * out->constraint_jacobian: G = dg/dq_all, row-major [equation][coordinate]
  *
- * Reentrant, no dynamic memory, no static state: 1028 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 569 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvms_cooperative_controller (number of double). */
-#define UVMS_COOPERATIVE_CONTROLLER_SZ_W 215
+#define UVMS_COOPERATIVE_CONTROLLER_SZ_W 174
 /** Number of input / output values (sizes of the packed structs in double). */
 #define UVMS_COOPERATIVE_CONTROLLER_N_IN 57
 #define UVMS_COOPERATIVE_CONTROLLER_N_OUT 16
@@ -65,7 +65,7 @@ typedef struct uvms_cooperative_controller_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 2216 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 1565 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

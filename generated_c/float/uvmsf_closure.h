@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvmsf_closure (number of float). */
-#define UVMSF_CLOSURE_SZ_W 43
+#define UVMSF_CLOSURE_SZ_W 1
 /** Number of input / output values (sizes of the packed structs in float). */
 #define UVMSF_CLOSURE_N_IN 13
 #define UVMSF_CLOSURE_N_OUT 10
@@ -39,7 +39,7 @@ typedef struct uvmsf_closure_work {
  * in->q_all: all coordinates [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve] (m, rad)
  * out->closure: g: [eta_w - eta (6, wrapped angles); eta_c* - [x y z psi] (4)] (m, rad)
  *
- * Reentrant, no dynamic memory, no static state: 307 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 216 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

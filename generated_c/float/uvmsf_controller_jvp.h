@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvmsf_controller_jvp (number of float). */
-#define UVMSF_CONTROLLER_JVP_SZ_W 632
+#define UVMSF_CONTROLLER_JVP_SZ_W 426
 /** Number of input / output values (sizes of the packed structs in float). */
 #define UVMSF_CONTROLLER_JVP_N_IN 79
 #define UVMSF_CONTROLLER_JVP_N_OUT 16
@@ -67,7 +67,7 @@ typedef struct uvmsf_controller_jvp_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 5836 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 4051 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

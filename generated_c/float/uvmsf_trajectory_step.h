@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvmsf_trajectory_step (number of float). */
-#define UVMSF_TRAJECTORY_STEP_SZ_W 270
+#define UVMSF_TRAJECTORY_STEP_SZ_W 203
 /** Number of input / output values (sizes of the packed structs in float). */
 #define UVMSF_TRAJECTORY_STEP_N_IN 15
 #define UVMSF_TRAJECTORY_STEP_N_OUT 17
@@ -52,7 +52,7 @@ typedef struct uvmsf_trajectory_step_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 6628 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 4114 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)
