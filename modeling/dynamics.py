@@ -60,10 +60,21 @@ class DynamicsSX:
     g_buoyancy: SX
     potential: SX
     bodies: list[Body]
+    # The same M and bias assembled with each body's M_RB + M_A and gravity + buoyancy summed
+    # before the projection J^T (.) J: one congruence per body instead of two, about a quarter
+    # fewer operations in the constrained dynamics; the split terms above serve the tests.
+    M_total: SX
+    bias_total: SX
+    # Per body: 6x6 inertia M_RB + M_A and the body-frame bias wrench (M_b a_bias + gyroscopic
+    # - restoring - link drag), so that bias_total = sum J_b^T w_b + [vehicle damping; 0].
+    # The constrained dynamics projects them with the reduced Jacobians J_b F directly.
+    body_inertias: list[np.ndarray]
+    body_wrenches: list[SX]
+    vehicle_damping: SX
 
     @property
     def M(self) -> SX:
-        return self.M_rb + self.M_a
+        return self.M_total
 
     @property
     def restoring(self) -> SX:
@@ -72,7 +83,7 @@ class DynamicsSX:
     @property
     def bias(self) -> SX:
         """C(q, zeta) zeta + D(q, zeta) zeta + g(q)."""
-        return self.C_rb + self.C_a + self.D + self.restoring
+        return self.bias_total
 
 
 def _bodies(params: UVMSParams, lay: Layout, q_r: SX, opts: ModelOptions) -> list[Body]:
@@ -124,11 +135,22 @@ def build_dynamics(params: UVMSParams, opts: ModelOptions = ModelOptions()) -> D
     g_grav = SX.zeros(lay.n_r)
     g_buoy = SX.zeros(lay.n_r)
     potential = SX.zeros(1)
+    M_total = SX.zeros(lay.n_r, lay.n_r)
+    bias_total = SX.zeros(lay.n_r)
+    inertias: list[np.ndarray] = []
+    wrenches: list[SX] = []
     for b in bodies:
         V = b.J @ zeta
         # Body-frame acceleration at zeta_dot = 0: J depends on the joint angles only.
         a_bias = ca.jtimes(V, q_joints, qd_joints)
         Jt = b.J.T
+        M_b = ca.DM(b.M_rb + (b.M_a if opts.added_mass else 0.0))
+        M_total += Jt @ M_b @ b.J
+        f_w = (b.mass - (rho * b.volume if opts.buoyancy else 0.0)) * grav * (b.R_O.T @ down)
+        m_w = ca.cross(ca.DM(b.mass * b.com - (rho * b.volume * b.cob if opts.buoyancy
+                                               else 0.0)) * grav, b.R_O.T @ down)
+        inertias.append(np.array(M_b))
+        wrenches.append(M_b @ a_bias + sp.gyroscopic_wrench(V, M_b @ V) - ca.vertcat(f_w, m_w))
         M_rb += Jt @ ca.DM(b.M_rb) @ b.J
         C_rb += Jt @ (ca.DM(b.M_rb) @ a_bias + sp.gyroscopic_wrench(V, ca.DM(b.M_rb) @ V))
         if opts.added_mass:
@@ -141,15 +163,22 @@ def build_dynamics(params: UVMSParams, opts: ModelOptions = ModelOptions()) -> D
             f_b = -rho * b.volume * grav * (b.R_O.T @ down)
             g_buoy -= Jt @ ca.vertcat(f_b, ca.cross(ca.DM(b.cob), f_b))
             potential += rho * b.volume * grav * (b.p_O + b.R_O @ ca.DM(b.cob))[2]
+    vehicle_damping = SX.zeros(6)
     if opts.damping:
         ve = params.vehicle
-        D += ca.vertcat(
-            hd.vehicle_damping_force(zeta[0:6], ve.linear_damping, ve.quadratic_damping),
-            SX.zeros(lay.n_r - 6))
+        vehicle_damping = hd.vehicle_damping_force(zeta[0:6], ve.linear_damping,
+                                                   ve.quadratic_damping)
+        D += ca.vertcat(vehicle_damping, SX.zeros(lay.n_r - 6))
         joints = [*params.working.joints, *params.clamping.joints]
-        for b, jp in zip(bodies[1:], joints, strict=True):
+        for i, (b, jp) in enumerate(zip(bodies[1:], joints, strict=True)):
             w = hd.cylinder_drag_wrench(b.J @ zeta, jp.link_length, jp.link_radius,
                                         jp.link_direction, rho, jp.link_drag_coefficient)
             D -= b.J.T @ w
+            wrenches[i + 1] = wrenches[i + 1] - w
+    bias_total = ca.vertcat(vehicle_damping, SX.zeros(lay.n_r - 6))
+    for b, w in zip(bodies, wrenches, strict=True):
+        bias_total += b.J.T @ w
     return DynamicsSX(q_r=q_r, zeta=zeta, M_rb=M_rb, M_a=M_a, C_rb=C_rb, C_a=C_a, D=D,
-                      g_gravity=g_grav, g_buoyancy=g_buoy, potential=potential, bodies=bodies)
+                      g_gravity=g_grav, g_buoyancy=g_buoy, potential=potential, bodies=bodies,
+                      M_total=M_total, bias_total=bias_total, body_inertias=inertias,
+                      body_wrenches=wrenches, vehicle_damping=vehicle_damping)

@@ -32,8 +32,10 @@ sys.path.insert(0, str(ROOT))
 from codegen import generate as gen  # noqa: E402
 from codegen import harness as har  # noqa: E402
 from codegen import verify as ver  # noqa: E402
+from codegen.fmu.build import specs_for  # noqa: E402
 from modeling.model import build_model  # noqa: E402
 from modeling.params import DEFAULT_PARAMS_PATH, load_params  # noqa: E402
+from modeling.plant import plant_substeps  # noqa: E402
 
 HOST_FLAGS = ("-O2",)
 M4F_FLAGS = (*har.CORTEX_M4F, "-O2", "-ffunction-sections", "-fdata-sections")
@@ -346,16 +348,25 @@ def regeneration(params_path: Path, work: Path) -> dict[str, float]:
     t["compile firmware kernels (M4F float, controller + trajectory)"] = (
         time.perf_counter() - t2)
     t3 = time.perf_counter()
-    res = har.compile_objects(har.sources(tree, d), "gcc", [*HOST_FLAGS, "-I",
-                                                             str(tree / "double")], work / "fmu")
+    fmu_kernels = sorted({k for spec in specs_for(model, plant_substeps(
+        model, model.params.controller.rate_hz), generated=tree).values() for k in spec.kernels})
+    fmu_src = [s for s in har.sources(tree, d) if s.stem[len(d.prefix) + 1:] in fmu_kernels]
+    assert len(fmu_src) == len(fmu_kernels), (fmu_kernels, fmu_src)
+    res = har.compile_objects(fmu_src, "gcc", [*HOST_FLAGS, "-I", str(tree / "double")],
+                              work / "fmu")
     assert not har.failures(res)
-    t["compile FMU kernels (host double, all)"] = time.perf_counter() - t3
+    t[f"compile FMU kernels (host double, the {len(fmu_src)} the FMUs link)"] = (
+        time.perf_counter() - t3)
     t4 = time.perf_counter()
+    rest = [s for s in har.sources(tree, d) if s not in fmu_src]
+    res = har.compile_objects(rest, "gcc", [*HOST_FLAGS, "-I", str(tree / "double")],
+                              work / "host_rest")
+    assert not har.failures(res)
     rest = [s for s in har.sources(tree, f) if s not in fw]
     res = har.compile_objects(rest, "arm-none-eabi-gcc", [*M4F_FLAGS, "-I", str(tree / "float")],
                               work / "fw_rest")
     assert not har.failures(res)
-    t["compile remaining float kernels (M4F)"] = time.perf_counter() - t4
+    t["compile every remaining kernel (host double and M4F float)"] = time.perf_counter() - t4
     return t
 
 
@@ -486,7 +497,7 @@ def main(argv: list[str] | None = None) -> int:
         total = sum(t.values())
         print(f"  {'model + generation + firmware and FMU compiles':62s} {firmware:6.2f} s "
               f"(target <= {TARGETS['regen']:.0f} s)")
-        print(f"  {'... and every remaining float kernel for M4F':62s} {total:6.2f} s")
+        print(f"  {'... and every remaining kernel of generated_c/':62s} {total:6.2f} s")
     return 0
 
 

@@ -202,3 +202,23 @@ def test_constant_frames_are_exact_where_they_should_be():
     c1, s1 = np.cos(0.3), np.sin(0.3)
     assert np.abs(generic[2, 1:] - np.cos(-0.2) * np.array([s1, c1])).max() < 1e-15
     assert np.abs(generic @ generic.T - np.eye(3)).max() < 1e-15
+
+
+def test_combined_mass_matrix_and_bias_equal_the_split_terms(model):
+    """mass_matrix and bias_forces (what the constrained dynamics uses) are assembled with
+    M_RB + M_A and gravity + buoyancy summed per body; the split Functions, which the
+    Pinocchio and hydrodynamics tests check one by one, must add up to them."""
+    rng = np.random.default_rng(7)
+    n_r = model.layout.n_r
+    worst_m = worst_b = 0.0
+    for _ in range(25):
+        q_r = rng.uniform(-1.0, 1.0, n_r)
+        zeta = rng.uniform(-0.5, 0.5, n_r)
+        M = model.eval("mass_matrix", q_r)
+        M_split = model.eval("mass_matrix_rigid", q_r) + model.eval("added_mass_matrix", q_r)
+        b = model.eval("bias_forces", q_r, zeta)
+        b_split = (model.eval("coriolis_rigid", q_r, zeta) + model.eval("coriolis_added", q_r, zeta)
+                   + model.eval("damping", q_r, zeta) + model.eval("restoring", q_r))
+        worst_m = max(worst_m, np.abs(M - M_split).max() / np.abs(M_split).max())
+        worst_b = max(worst_b, np.abs(b - b_split).max() / np.abs(b_split).max())
+    assert worst_m < 1e-13 and worst_b < 1e-13, (worst_m, worst_b)

@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvms_n_hat (number of double). */
-#define UVMS_N_HAT_SZ_W 589
+#define UVMS_N_HAT_SZ_W 404
 /** Number of input / output values (sizes of the packed structs in double). */
 #define UVMS_N_HAT_N_IN 16
 #define UVMS_N_HAT_N_OUT 4
@@ -45,7 +45,7 @@ typedef struct uvms_n_hat_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 8288 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 5508 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

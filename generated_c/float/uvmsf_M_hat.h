@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvmsf_M_hat (number of float). */
-#define UVMSF_M_HAT_SZ_W 487
+#define UVMSF_M_HAT_SZ_W 366
 /** Number of input / output values (sizes of the packed structs in float). */
 #define UVMSF_M_HAT_N_IN 13
 #define UVMSF_M_HAT_N_OUT 10
@@ -43,7 +43,7 @@ typedef struct uvmsf_M_hat_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 4326 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 2459 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvmsf_constrained_forward_dynamics (number of float). */
-#define UVMSF_CONSTRAINED_FORWARD_DYNAMICS_SZ_W 670
+#define UVMSF_CONSTRAINED_FORWARD_DYNAMICS_SZ_W 645
 /** Number of input / output values (sizes of the packed structs in float). */
 #define UVMSF_CONSTRAINED_FORWARD_DYNAMICS_N_IN 37
 #define UVMSF_CONSTRAINED_FORWARD_DYNAMICS_N_OUT 18
@@ -60,7 +60,7 @@ typedef struct uvmsf_constrained_forward_dynamics_work {
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *   out->rho_M_hat >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of M_hat, det / prod(diagonal), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 9372 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 6478 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

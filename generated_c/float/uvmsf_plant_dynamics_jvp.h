@@ -13,7 +13,7 @@ extern "C" {
 #endif
 
 /** Size of the work vector of uvmsf_plant_dynamics_jvp (number of float). */
-#define UVMSF_PLANT_DYNAMICS_JVP_SZ_W 2142
+#define UVMSF_PLANT_DYNAMICS_JVP_SZ_W 1813
 /** Number of input / output values (sizes of the packed structs in float). */
 #define UVMSF_PLANT_DYNAMICS_JVP_N_IN 71
 #define UVMSF_PLANT_DYNAMICS_JVP_N_OUT 18
@@ -63,7 +63,7 @@ typedef struct uvmsf_plant_dynamics_jvp_work {
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *   out->rho_M_hat >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of M_hat, det / prod(diagonal), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 25782 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 17953 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

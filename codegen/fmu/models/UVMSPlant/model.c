@@ -95,14 +95,16 @@ static double norm2(const double *x, int n)
 }
 
 /* Newton on G_v with backtracking: the dependent coordinates of q such that g(q) = 0, q_u
- * fixed (modeling.assembly.assemble). */
-static FMUStatus assemble(FMUInstance *c, double *q)
+ * fixed (modeling.assembly.assemble). g0: g(q) when the caller has it already, else NULL. */
+static FMUStatus assemble(FMUInstance *c, double *q, const double *g0)
 {
     ModelScratch *s = &c->s;
     double g[UVMS_N_CLOSURE], trial[UVMS_N_ALL], gt[UVMS_N_CLOSURE];
     double A[N_DEP * N_DEP], step[N_DEP];
     int it, i, k, a, st;
-    FMUStatus fs = closure(c, q, g);
+    FMUStatus fs = FMU_OK;
+    if (g0) memcpy(g, g0, sizeof g);
+    else fs = closure(c, q, g);
     if (fs != FMU_OK) return fs;
     for (it = 0; it < MAX_NEWTON; ++it) {
         double n0;
@@ -149,7 +151,7 @@ static FMUStatus update_assembly(FMUInstance *c)
     FMUStatus s;
     if (c->d.m.assembled_rev == c->d.revision) return FMU_OK;
     memcpy(q, &R(c)[VR_Q], sizeof q);
-    s = assemble(c, q);
+    s = assemble(c, q, NULL);
     if (s != FMU_OK) return s;
     memcpy(&R(c)[VR_Q], q, sizeof q);
     c->d.revision++;
@@ -280,7 +282,7 @@ FMUStatus model_do_step(FMUInstance *c, double h)
     s = closure(c, q, g);
     if (s != FMU_OK) return s;
     R(c)[VR_RESIDUAL] = max_abs(g, UVMS_N_CLOSURE);
-    s = assemble(c, q);
+    s = assemble(c, q, g);
     if (s != FMU_OK) return s;
     memcpy(&R(c)[VR_Q], q, sizeof q);
     for (j = 0; j < UVMS_N_U; ++j) R(c)[VR_QD + IND[j]] = qd[j];
@@ -312,7 +314,7 @@ FMUStatus model_event_update(FMUInstance *c, int *values_changed, int *next_defi
     before = R(c)[VR_RESIDUAL];
     if (before <= R(c)[VR_PROJECTION_TOLERANCE]) return FMU_OK;
     memcpy(q, &R(c)[VR_Q], sizeof q);
-    s = assemble(c, q);
+    s = assemble(c, q, NULL);
     if (s != FMU_OK) return s;
     memcpy(&R(c)[VR_Q], q, sizeof q);
     c->d.revision++;
