@@ -174,8 +174,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fmu-dir", type=Path, default=ROOT / "out" / "fmu", metavar="DIR")
     ap.add_argument("--fmi", choices=("2.0", "3.0"), default="2.0",
                     help="FMI version of the fmpy-driven co-simulation (default 2.0)")
-    ap.add_argument("--repeat", type=int, default=3,
-                    help="repetitions of the FMU runs; the best is reported (default 3)")
+    ap.add_argument("--repeat", type=int, default=5,
+                    help="repetitions of the FMU runs; the median is reported, with the range "
+                         "(default 5)")
     args = ap.parse_args(argv)
 
     model = build_model(load_params(args.params))
@@ -196,29 +197,33 @@ def main(argv: list[str] | None = None) -> int:
     ref = loop.run(case)
     t_py = time.perf_counter() - t0
 
-    best_loop, best_total, res = np.inf, np.inf, None
+    loops, totals, res = [], [], None
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        r = run_cosim(model, fmus[args.fmi]["UVMSPlant"], fmus[args.fmi]["UVMSController"],
-                      case, args.fmi)
-        total = time.perf_counter() - t0
-        best_loop, best_total, res = min(best_loop, r.wall_seconds), min(best_total, total), r
+        res = run_cosim(model, fmus[args.fmi]["UVMSPlant"], fmus[args.fmi]["UVMSController"],
+                        case, args.fmi)
+        totals.append(time.perf_counter() - t0)
+        loops.append(res.wall_seconds)
     cmp = compare(model, ref, res)
 
     with tempfile.TemporaryDirectory(prefix="uvms-bench-") as tmp:
         runs = [c_master(model, fmus, n, Path(tmp) / f"r{i}") for i in range(args.repeat)]
-    t_c = min(t for t, _ in runs)
+    c_times = [t for t, _ in runs]
     qv_c = runs[0][1]
+    best_loop, best_total, t_c = (float(np.median(x)) for x in (loops, totals, c_times))
+    spread = {"loop": loops, "total": totals, "C": c_times}
 
-    def line(label: str, seconds: float) -> str:
+    def line(label: str, seconds: float, key: str) -> str:
+        lo, hi = min(spread[key]), max(spread[key])
         return (f"  {label:<52} {seconds:8.3f} s   {t_py / seconds:6.1f}x Python   "
-                f"{duration / seconds:6.1f}x real time")
+                f"{duration / seconds:6.1f}x real time   (range {lo:.3f}-{hi:.3f} s)")
 
     print(f"  {'Python reference (ClosedLoop.run; Functions built in ' + f'{t_setup:.2f} s)':<52}"
           f" {t_py:8.3f} s")
-    print(line(f"FMU co-simulation, fmpy master, FMI {args.fmi}: loop", best_loop))
-    print(line(f"FMU co-simulation, fmpy master, FMI {args.fmi}: total", best_total))
-    print(line("FMU co-simulation, C master, FMI 2.0 (init + loop)", t_c))
+    print(f"  FMU runs: median of {args.repeat}")
+    print(line(f"FMU co-simulation, fmpy master, FMI {args.fmi}: loop", best_loop, "loop"))
+    print(line(f"FMU co-simulation, fmpy master, FMI {args.fmi}: total", best_total, "total"))
+    print(line("FMU co-simulation, C master, FMI 2.0 (init + loop)", t_c, "C"))
     print(f"  same trajectory: max |dq| {cmp.max_diff['q_all']:.1e}, max |dtau| "
           f"{cmp.max_diff['tau_r']:.1e} (fmpy master), |d valve| "
           f"{abs(qv_c - ref.q_v[-1]):.1e} rad at the end (C master)")

@@ -30,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import dataclasses
+import functools
 import json
 import shutil
 import sys
@@ -146,6 +147,9 @@ class CoSimFMU:
             raise FMUError(f"{self.path.name}: {exc}: {' | '.join(self.log[-3:])}") from None
 
     # Loop (raw calls) ---------------------------------------------------------------------
+    # The loop calls the FMI functions through untyped ctypes pointers with every argument
+    # prebuilt as a ctypes object: no per-call argument conversion, about half the cost of
+    # the typed call (0.4 against 0.75 us here), which is a third of the master's own time.
     def buffers(self, names: Sequence[str]) -> tuple[object, object, int, np.ndarray]:
         """(value reference array, value array, n, numpy view of the values) for ``names``."""
         n = len(names)
@@ -153,28 +157,32 @@ class CoSimFMU:
         val = (ctypes.c_double * n)()
         return vr, val, n, np.ctypeslib.as_array(val)
 
-    def get(self, vr: object, val: object, n: int) -> None:
-        st = self._get(self.c, vr, n, val) if self.fmi_version == "2.0" else \
-            self._get(self.c, vr, n, val, n)
-        if st > 1:
-            raise FMUError(f"{self.path.name}: GetReal failed ({st}): {' | '.join(self.log[-3:])}")
+    def _untyped(self, fn: object) -> Callable[..., int]:
+        return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
 
-    def set(self, vr: object, val: object, n: int) -> None:
-        st = self._set(self.c, vr, n, val) if self.fmi_version == "2.0" else \
-            self._set(self.c, vr, n, val, n)
-        if st > 1:
-            raise FMUError(f"{self.path.name}: SetReal failed ({st}): {' | '.join(self.log[-3:])}")
-
-    def step(self, t: float, h: float) -> None:
+    def transfer(self, direction: str, vr: object, val: object, n: int) -> Callable[[], int]:
+        """fmi2GetReal/SetReal (fmi3GetFloat64/SetFloat64) of the buffers ``vr``, ``val`` as a
+        call without arguments that returns the FMI status (``direction``: "get" or "set")."""
+        fn = self._untyped(self._get if direction == "get" else self._set)
+        inst, nc = ctypes.c_void_p(self.c), ctypes.c_size_t(n)
         if self.fmi_version == "2.0":
-            st = self._step(self.c, t, h, 1)
-        else:
-            e, term, early = self._flags
-            st = self._step(self.c, t, h, True, ctypes.byref(e), ctypes.byref(term),
-                            ctypes.byref(early), ctypes.byref(self._last))
-        if st > 1:
-            raise FMUError(f"{self.path.name}: DoStep at t = {t:.6f} failed ({st}): "
-                           f"{' | '.join(self.log[-3:])}")
+            return functools.partial(fn, inst, vr, nc, val)
+        return functools.partial(fn, inst, vr, nc, val, nc)
+
+    def stepper(self, h: float) -> Callable[[float], int]:
+        """fmi2DoStep / fmi3DoStep by ``h`` from a given time; returns the FMI status."""
+        fn = self._untyped(self._step)
+        inst, hc, dbl = ctypes.c_void_p(self.c), ctypes.c_double(h), ctypes.c_double
+        if self.fmi_version == "2.0":
+            no_prior = ctypes.c_int(1)
+            return lambda t: fn(inst, dbl(t), hc, no_prior)
+        e, term, early = (ctypes.byref(x) for x in self._flags)
+        last, no_prior3 = ctypes.byref(self._last), ctypes.c_bool(True)
+        return lambda t: fn(inst, dbl(t), hc, no_prior3, e, term, early, last)
+
+    def error(self, call: str, status: int, t: float) -> FMUError:
+        return FMUError(f"{self.path.name}: {call} at t = {t:.6f} failed ({status}): "
+                        f"{' | '.join(self.log[-3:])}")
 
     def close(self) -> None:
         if self.c is not None:
@@ -256,33 +264,44 @@ def run_cosim(model: UVMSModel, plant_fmu: Path, controller_fmu: Path, case: Clo
         pu_vr, _, _, _ = plant.buffers([f"tau.{a}" for a in actuators])
         d_vr, d_val, nd, d_np = ctrl.buffers([f"q_d.{x}" for x in names])
 
-        plant.get(p_vr, y, ny + 1)
-        ctrl.set(c_vr, y, ny)
+        pget, cset = plant.transfer("get", p_vr, y, ny + 1), ctrl.transfer("set", c_vr, y, ny)
+        cget, pset = ctrl.transfer("get", t_vr, u, nu), plant.transfer("set", pu_vr, u, nu)
+        dget = ctrl.transfer("get", d_vr, d_val, nd)
+        pstep, cstep = plant.stepper(dt), ctrl.stepper(dt)
+        if (st := pget()) > 1:
+            raise plant.error("GetReal", st, 0.0)
+        if (st := cset()) > 1:
+            raise ctrl.error("SetReal", st, 0.0)
         ctrl.enter_initialization()
         ctrl.exit_initialization()
 
         out_y = np.empty((n, ny + 1))
         out_u = np.empty((n, nu))
         out_d = np.empty((n if record_desired else 1, nd))
-        pget, pset, pstep = plant.get, plant.set, plant.step
-        cget, cset, cstep = ctrl.get, ctrl.set, ctrl.step
         t0 = time.perf_counter()
         for k in range(n):
             t = k * dt
             if k > 0:
-                pget(p_vr, y, ny + 1)
-                cset(c_vr, y, ny)
-            cget(t_vr, u, nu)
+                if (st := pget()) > 1:
+                    raise plant.error("GetReal", st, t)
+                if (st := cset()) > 1:
+                    raise ctrl.error("SetReal", st, t)
+            if (st := cget()) > 1:
+                raise ctrl.error("GetReal", st, t)
             out_y[k] = y_np
             out_u[k] = u_np
             if record_desired:
-                cget(d_vr, d_val, nd)
+                if (st := dget()) > 1:
+                    raise ctrl.error("GetReal", st, t)
                 out_d[k] = d_np
             if k == n - 1:
                 break
-            pset(pu_vr, u, nu)
-            pstep(t, dt)
-            cstep(t, dt)
+            if (st := pset()) > 1:
+                raise plant.error("SetReal", st, t)
+            if (st := pstep(t)) > 1:
+                raise plant.error("DoStep", st, t)
+            if (st := cstep(t)) > 1:
+                raise ctrl.error("DoStep", st, t)
         wall = time.perf_counter() - t0
     finally:
         for f in (ctrl, plant):
