@@ -78,7 +78,10 @@ class CoSimFMU:
         if self.md.fmiVersion != fmi_version:
             raise FMUError(f"{path} is FMI {self.md.fmiVersion}, expected {fmi_version}")
         self.fmi_version = fmi_version
-        self.unzipdir = extract(str(path), unzipdir=str(workdir / name))
+        # Only what loading needs: the sources/ (about 1.4 MB) are for rebuilding the FMU.
+        self.unzipdir = extract(str(path), unzipdir=str(workdir / name),
+                                include=lambda m: m == "modelDescription.xml"
+                                or m.startswith(("binaries/", "resources/")))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.log: list[str] = []
         ident = self.md.coSimulation.modelIdentifier
