@@ -104,8 +104,9 @@ KERNELS: tuple[KernelSpec, ...] = (
                "tau_r = (F^T)^#_W u + tau_dis with disturbance compensation.",
                source="controller", singular=(G_V,),
                checks=(Check("weights", ">", 0.0), Check("mode", one_of=CONTROLLER_MODES)),
-               # 4 chunks: 4 % more instructions than one function, but a Cortex-M4F frame of
-               # about 300 B instead of 560 B, so newlib's sinf range reduction still fits 1 KiB.
+               # Chunks of at most 600 instructions (3 for the default model): a few % more
+               # instructions than one function, but a Cortex-M4F frame small enough that
+               # newlib's sinf range reduction still fits 1 KiB (scripts/bench_codegen.py).
                chunk_size=600),
     # Directional derivatives of the FMUs (codegen/fmu/derivatives.py); the FMU layer checks
     # the inputs' domains itself, so no checks here.
