@@ -292,13 +292,15 @@ def render(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str] | No
                   for n, d, v in _param_constants(model)]
         files[f"{p.name}/{p.prefix}_params.h"] = env.get_template("params.h.j2").render(
             **ctx, constants=consts)
-        for k in kernels:
+        here = [k for k in kernels if p.name in k.spec.precisions]
+        for k in here:
             kctx = _kernel_context(k, p)
             files[f"{p.name}/{p.prefix}_{k.name}.h"] = env.get_template(
                 "kernel.h.j2").render(**ctx, **kctx)
             files[f"{p.name}/{p.prefix}_{k.name}.c"] = env.get_template(
                 "kernel.c.j2").render(**ctx, **kctx)
-        files[f"{p.name}/{p.prefix}.h"] = env.get_template("umbrella.h.j2").render(**ctx)
+        files[f"{p.name}/{p.prefix}.h"] = env.get_template("umbrella.h.j2").render(
+            **{**ctx, "kernels": here})
     files["README.md"] = env.get_template("README.md.j2").render(**common)
     files["manifest.json"] = manifest(model, kernels, skipped or {}, files)
     return files
@@ -359,6 +361,7 @@ def manifest(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str],
         "functions": {
             k.name: {
                 "source": k.spec.source,
+                "precisions": list(k.spec.precisions),
                 "doc": k.spec.doc,
                 "n_instructions": int(k.function.n_instructions()),
                 "n_instructions_casadi_function": int(k.original.n_instructions()),
@@ -390,8 +393,9 @@ def generate_files(model: UVMSModel, specs: Iterable[KernelSpec] = KERNELS,
     kernels, skipped = build_kernels(model, specs, log)
     if log:
         ops = sum(k.function.n_instructions() for k in kernels)
-        log(f"emitting {len(kernels)} kernels ({ops} operations) in "
-            f"{', '.join(p.name for p in PRECISIONS)}")
+        per = ", ".join(f"{sum(p.name in k.spec.precisions for k in kernels)} in {p.name}"
+                        for p in PRECISIONS)
+        log(f"emitting {len(kernels)} kernels ({ops} operations): {per}")
     return render(model, kernels, skipped)
 
 

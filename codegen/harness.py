@@ -94,10 +94,16 @@ def load_manifest(tree: Path) -> dict:
     return json.loads((tree / "manifest.json").read_text())
 
 
+def functions_in(manifest: dict, precision_name: str) -> dict[str, dict]:
+    """The manifest's functions generated in that precision (name -> info)."""
+    return {n: i for n, i in manifest["functions"].items()
+            if precision_name in i.get("precisions", ("double", "float"))}
+
+
 def render_harness(tree: Path, p: Precision) -> str:
     man = load_manifest(tree)
     kernels = []
-    for name, info in man["functions"].items():
+    for name, info in functions_in(man, p.name).items():
         kernels.append({
             "name": name, "inputs": info["inputs"], "outputs": info["outputs"],
             "n_in": sum(int(np.prod(x["shape"])) for x in info["inputs"]),

@@ -65,6 +65,7 @@ class KernelSpec:
     singular: tuple[Singular, ...] = ()
     checks: tuple[Check, ...] = ()
     chunk_size: int | None = None  # instructions per emitted C function (None: CHUNK_SIZE)
+    precisions: tuple[str, ...] = ("double", "float")  # which C backends get this kernel
 
 
 # modeling.controller.MODES (cooperative, non-cooperative, vehicle compensation); a test
@@ -109,14 +110,17 @@ KERNELS: tuple[KernelSpec, ...] = (
                # newlib's sinf range reduction still fits 1 KiB (scripts/bench_codegen.py).
                chunk_size=600),
     # Directional derivatives of the FMUs (codegen/fmu/derivatives.py); the FMU layer checks
-    # the inputs' domains itself, so no checks here.
+    # the inputs' domains itself, so no checks here. Double only: the FMUs are double, and a
+    # float copy loses 1e-3 of the task max-norm of d_q_u_ddot (the 1000 N m s/rad slope of
+    # the sticking valve friction amplifies rounding), too much to verify to 1e-4.
     KernelSpec("plant_dynamics_jvp",
                "UVMSPlant directional derivative: d(q_u_ddot, q_all_dot) of "
                "constrained_forward_dynamics along (d_q_all, d_q_u_dot, d_tau_r, d_f_d).",
-               source="fmu", singular=(G_V, M_HAT)),
+               source="fmu", singular=(G_V, M_HAT), precisions=("double",)),
     KernelSpec("controller_jvp",
                "UVMSController directional derivative: d(tau_r, u) of cooperative_controller "
-               "along (d_q_all, d_q_u_dot, d_f_d).", source="fmu", singular=(G_V,)),
+               "along (d_q_all, d_q_u_dot, d_f_d).", source="fmu", singular=(G_V,),
+               precisions=("double",)),
 )
 
 # Field documentation by input/output name ({joints} etc. are filled from the model layout).

@@ -405,11 +405,13 @@ def main(argv: list[str] | None = None) -> int:
             ops = k.function.n_instructions()
             r = {"name": k.name, "ops": ops, "ops_orig": k.original.n_instructions()}
             for p in ("double", "float"):
-                r[p] = c_times(hs[p], k.name, X, ops, args.quick)
+                r[p] = (c_times(hs[p], k.name, X, ops, args.quick) if p in k.spec.precisions
+                        else float("nan"))
             r["vm"] = vm_time(k.original, info, X, args.quick)
             r["casadi_c"] = casadi_ns[k.name]
             r["ir_double"] = callgrind(hs["double"], f"uvms_{k.name}", k.name, X[:4])
-            r["ir_float"] = callgrind(hs["float"], f"uvmsf_{k.name}", k.name, X[:4])
+            r["ir_float"] = (callgrind(hs["float"], f"uvmsf_{k.name}", k.name, X[:4])
+                             if "float" in k.spec.precisions else float("nan"))
             rows.append(r)
             log(f"  {k.name}: C {r['double']:.0f} ns, VM {r['vm']:.0f} ns")
         log("Cortex-M4F sizes and stack ...")
@@ -423,16 +425,17 @@ def main(argv: list[str] | None = None) -> int:
         print(hdr)
         print("-" * len(hdr))
         for r in rows:
-            s = sizes[r["name"]]
+            s = sizes.get(r["name"])  # None: double only (no float, no firmware build)
+            m4f = (f"{s['text']:9d} {s['data']:5d} {s['bss']:4d} {s['stack']:6d}" if s else
+                   f"{'-':>9s} {'-':>5s} {'-':>4s} {'-':>6s}")
             print(f"{r['name']:30s} {r['ops']:6d} {r['double']:9.0f} {r['float']:9.0f} "
                   f"{r['vm']:9.0f} {r['vm'] / r['double']:6.1f} {r['casadi_c']:8.0f} "
-                  f"{r['ir_double']:7.0f} {r['ir_float']:7.0f} {s['text']:9d} {s['data']:5d} "
-                  f"{s['bss']:4d} {s['stack']:6d}")
+                  f"{r['ir_double']:7.0f} {r['ir_float']:7.0f} {m4f}")
         print("ops: scalar operations of the emitted kernel (CSE + singularity indicators); VM: "
               "the model's own Function on CasADi's virtual machine, f.map(N);\ncasadiC: "
               "CasADi's own C generator, same Function, no input/output checks; Ir: x86-64 "
               "instructions per call incl. checks and libm; stack: bytes, generated code only "
-              "(newlib libm frames not included).")
+              "(newlib libm frames not included); nan / -: generated in double only.")
 
         # Controller step.
         by = {r["name"]: r for r in rows}

@@ -177,7 +177,9 @@ def test_banner_in_every_file(tree, model):
     assert "/work" not in banner and "params/default.toml" in banner
     assert model.params.digest in banner and GENERATOR_VERSION in banner
     files = sorted(p for p in tree.rglob("*") if p.is_file())
-    assert len(files) == 4 + 2 * (2 + 2 * len(KERNELS))
+    # 4 shared files; per precision its umbrella and params headers and a .h/.c per kernel.
+    assert len(files) == 4 + sum(2 + 2 * sum(p in k.precisions for k in KERNELS)
+                                 for p in ("double", "float"))
     for f in files:
         first = f.read_text().splitlines()[0]
         if f.suffix == ".json":
@@ -219,7 +221,7 @@ def test_controller_modes_match_the_controller():
 def test_compiles_without_warnings(compiled, compiler, prec):
     """-std=c99 -Wall -Wextra -Wpedantic -Werror (float: -Wdouble-promotion), -O2."""
     res = compiled(compiler, prec)
-    assert len(res) == len(KERNELS)
+    assert len(res) == sum(prec in k.precisions for k in KERNELS)
     assert not har.failures(res), har.failures(res)
 
 
@@ -301,11 +303,11 @@ def test_float_matches_casadi(manifest, harness, vectors, wide, references):
     non-finite."""
     hd, hf = harness("double"), harness("float")
     report = []
-    for name, info in manifest["functions"].items():
-        if info["source"] == "fmu":
-            # FMU directional-derivative kernels run in double only (the FMUs are double);
-            # their float copy is dominated by the 1000 N m s/rad stick-friction slope.
-            continue
+    floats = har.functions_in(manifest, "float")
+    # Only the FMUs' directional derivatives are double only (codegen/kernels.py says why).
+    assert set(manifest["functions"]) - set(floats) == {
+        n for n, i in manifest["functions"].items() if i["source"] == "fmu"}
+    for name, info in floats.items():
         vec = vectors[name]
         ref = references[name][0]
         st, Y = hf.eval(name, vec.X)
@@ -343,7 +345,7 @@ def test_nonfinite_inputs_are_flagged(manifest, harness, vectors):
     """NaN, +Inf, -Inf in any input element: UVMS_ERR_NONFINITE_INPUT, every output zero."""
     for prec in ("double", "float"):
         h = harness(prec)
-        for name in manifest["functions"]:
+        for name in har.functions_in(manifest, prec):
             base = vectors[name].X[0]
             rows = []
             for j in range(base.size):
@@ -385,7 +387,7 @@ def test_near_singular_inputs_are_flagged(manifest, harness, model, kernels):
             if any(x["name"] == field for x in info["inputs"]):
                 X = _set(info, X, field, qs)
         ref = ver.reference(kernels[0][name].function, info, X)
-        for prec in ("double", "float"):
+        for prec in info["precisions"]:
             st, Y = harness(prec).eval(name, X)
             assert (st == NEAR_SINGULAR).all(), (prec, name, st)
             assert _results_zero(info, Y, keep_indicators=True), (prec, name)
@@ -424,7 +426,7 @@ def test_overflow_is_flagged_and_nothing_nonfinite_escapes(manifest, harness, ve
     UVMS_ERR_NONFINITE_OUTPUT with zero outputs; UVMS_OK only with finite outputs."""
     for prec, big in (("double", 1e200), ("float", 1e30)):
         h = harness(prec)
-        for name, info in manifest["functions"].items():
+        for name, info in har.functions_in(manifest, prec).items():
             X = vectors[name].X[:5]
             rows = [X]
             k = 0
@@ -449,7 +451,7 @@ def test_overflow_is_flagged_and_nothing_nonfinite_escapes(manifest, harness, ve
 def test_null_arguments(harness):
     for prec in ("double", "float"):
         codes = harness(prec).nulls()
-        assert set(codes) == {s.name for s in KERNELS}
+        assert set(codes) == {s.name for s in KERNELS if prec in s.precisions}
         assert set(codes.values()) == {NULL}, codes
 
 
@@ -466,7 +468,7 @@ def test_asan_ubsan_clean(tree, build, manifest, vectors, harness, model):
         san = har.build_harness(tree, har.precision(prec), build / "san", compiler="clang",
                               flags=("-O0", "-gline-tables-only", *har.SANITIZE),
                                 name=f"san_{prec}")
-        for name, info in manifest["functions"].items():
+        for name, info in har.functions_in(manifest, prec).items():
             X = vectors[name].X
             extra = [X[:2].copy() for _ in range(3)]
             extra[0][:, 0] = np.nan

@@ -20,7 +20,5 @@
 #include "uvmsf_constrained_forward_dynamics.h"
 #include "uvmsf_trajectory_step.h"
 #include "uvmsf_cooperative_controller.h"
-#include "uvmsf_plant_dynamics_jvp.h"
-#include "uvmsf_controller_jvp.h"
 
 #endif /* UVMSF_H */
