@@ -33,8 +33,16 @@ class UVMSModel:
         return self.functions[name]
 
     def eval(self, name: str, *args: object) -> np.ndarray | tuple[np.ndarray, ...]:
-        """Evaluate a Function numerically and return numpy arrays (vectors flattened)."""
-        out = self.functions[name](*args)
+        """Evaluate a Function numerically and return numpy arrays (vectors flattened).
+
+        A ``valve_friction`` argument must be [T_c >= 0, b >= 0, w > 0] (N m, N m s/rad,
+        rad/s), the domain the generated C enforces too: w = 0 would divide by zero in
+        tanh(q_v_dot / w) and come back as NaN rather than as an error."""
+        f = self.functions[name]
+        for i in range(min(f.n_in(), len(args))):
+            if f.name_in(i) == "valve_friction":
+                check_valve_friction(args[i], f"{name}: valve_friction")
+        out = f(*args)
         outs = out if isinstance(out, tuple) else (out,)
         conv = tuple(_np(o) for o in outs)
         return conv[0] if len(conv) == 1 else conv
@@ -53,6 +61,14 @@ def _np(x: ca.DM) -> np.ndarray:
 
 def _transform(R: SX, p: SX) -> SX:
     return ca.vertcat(ca.horzcat(R, p), ca.horzcat(SX.zeros(1, 3), SX.ones(1, 1)))
+
+
+def check_valve_friction(friction: object, what: str = "valve_friction") -> None:
+    """ValueError unless friction is a finite [T_c >= 0, b >= 0, w > 0]."""
+    v = np.asarray(friction, dtype=float).ravel()
+    if v.shape != (3,) or not np.isfinite(v).all() or v[0] < 0 or v[1] < 0 or not v[2] > 0:
+        raise ValueError(f"{what} must be finite [coulomb >= 0 N m, viscous >= 0 N m s/rad, "
+                         f"smoothing_speed > 0 rad/s], got {v.tolist()}")
 
 
 def valve_friction_torque(q_v_dot: SX, friction: SX) -> SX:

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .assembly import assemble, task_path
-from .model import UVMSModel, nominal_friction
+from .model import UVMSModel, check_valve_friction, nominal_friction
 
 TorqueLaw = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
@@ -62,6 +62,7 @@ def simulate(model: UVMSModel, q_all0: np.ndarray, q_u_dot0: np.ndarray, t_end: 
     n_all, n_u = lay.n_all, lay.n_w
     fd = np.zeros(6) if f_d is None else np.asarray(f_d, dtype=float)
     fr = nominal_friction(model.params) if friction is None else np.asarray(friction, float)
+    check_valve_friction(fr, "simulate: friction")
     if callable(tau_r):
         law: TorqueLaw = tau_r
     else:

@@ -222,3 +222,16 @@ def test_combined_mass_matrix_and_bias_equal_the_split_terms(model):
         worst_m = max(worst_m, np.abs(M - M_split).max() / np.abs(M_split).max())
         worst_b = max(worst_b, np.abs(b - b_split).max() / np.abs(b_split).max())
     assert worst_m < 1e-13 and worst_b < 1e-13, (worst_m, worst_b)
+
+
+@pytest.mark.parametrize("bad", [[2.0, 2.0, 0.0], [2.0, 2.0, -1e-3], [-1.0, 2.0, 2e-3],
+                                 [2.0, -0.5, 2e-3], [2.0, 2.0, np.nan], [2.0, 2.0]])
+def test_runtime_valve_friction_outside_its_domain_is_an_error(model, bad):
+    q0 = model.scene.start_q_all
+    args = (q0, np.zeros(3), np.zeros(model.layout.n_r), np.zeros(6), bad)
+    with pytest.raises(ValueError, match="valve_friction"):
+        model.eval("constrained_forward_dynamics", *args)
+    with pytest.raises(ValueError, match="friction"):
+        simulate(model, q0, np.zeros(3), 0.01, friction=bad)
+    ok = model.eval("constrained_forward_dynamics", *args[:4], [2.0, 2.0, 2e-3])
+    assert np.isfinite(ok[0]).all()
