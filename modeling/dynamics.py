@@ -136,7 +136,6 @@ def build_dynamics(params: UVMSParams, opts: ModelOptions = ModelOptions()) -> D
     g_buoy = SX.zeros(lay.n_r)
     potential = SX.zeros(1)
     M_total = SX.zeros(lay.n_r, lay.n_r)
-    bias_total = SX.zeros(lay.n_r)
     inertias: list[np.ndarray] = []
     wrenches: list[SX] = []
     for b in bodies:
