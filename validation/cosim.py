@@ -8,8 +8,9 @@ of the scenario (validation.scenarios) twice:
 * an fmpy-driven master loop over the two co-simulation FMUs at the controller rate,
 
 and compares them sample by sample. The master is a Gauss-Seidel loop over fmpy's low-level
-FMI 2.0 / 3.0 bindings (fmpy.fmi2.FMU2Slave, fmpy.fmi3.FMU3Slave), calling the FMI functions
-through their ctypes handles with preallocated buffers: at tick k it reads the plant outputs
+FMI 2.0 / 3.0 bindings (fmpy.fmi2.FMU2Slave, fmpy.fmi3.FMU3Slave) for loading and setup, and
+calls the FMI functions in the loop through untyped ctypes pointers with preallocated buffers
+and prebuilt arguments (``CoSimFMU.transfer``, ``stepper``): at tick k it reads the plant outputs
 (q_all, q_u_dot), sets them as controller inputs, reads the actuator efforts (direct
 feedthrough of the sampled controller), sets them as plant inputs, then steps both FMUs by one
 period. That is exactly the order of the Python reference.
