@@ -269,7 +269,12 @@ def plan_chunks(f: ca.Function, instrs: Sequence[Instruction] | None = None,
     """SSA form, evaluation order (``schedule``), balanced chunks of at most ``chunk_size``
     instructions and the work-vector slots of the values that cross a chunk boundary."""
     name = f.name()
-    vals = to_ssa(instrs if instrs is not None else instructions(f), name)
+    return plan_values(name, to_ssa(instrs if instrs is not None else instructions(f), name),
+                       chunk_size)
+
+
+def plan_values(name: str, vals: Sequence[Value], chunk_size: int = 400) -> Plan:
+    """``plan_chunks`` for SSA values (e.g. rewritten ones: scripts/bench_codegen.py)."""
     order = schedule(vals)
     n_chunks = max(1, -(-len(order) // chunk_size))
     size = max(1, -(-len(order) // n_chunks))  # balanced: equal chunks of at most chunk_size

@@ -15,11 +15,13 @@ regeneration after a parameter change (model build + generation + compile).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import re
 import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import casadi as ca
@@ -29,6 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from codegen import emitter as em  # noqa: E402
 from codegen import generate as gen  # noqa: E402
 from codegen import harness as har  # noqa: E402
 from codegen import verify as ver  # noqa: E402
@@ -316,6 +319,101 @@ def numpy_controller_step(kin, lay, q_all, q_u_dot, q_all_d, q_u_dot_d, f_d, kp,
     return P @ u + tau_dis, u
 
 
+# --------------------------------------------------------------------------- headroom
+
+
+def share_reciprocals(vals: list[em.Value]) -> list[em.Value]:
+    """What-if rewrite: every division by a denominator used by two or more divisions becomes
+    one reciprocal and multiplies (x / d -> x * (1 / d)). Not used by the generator: it costs
+    the bit-for-bit agreement with CasADi (each quotient may differ by 1 ulp)."""
+    count = Counter(v.args[1] for v in vals if v.op == ca.OP_DIV)
+    shared = {d for d, c in count.items() if c >= 2}
+    out: list[em.Value] = []
+    new_id: dict[int, int] = {}
+    recip: dict[int, int] = {}
+    for i, v in enumerate(vals):
+        args = v.args if v.op == ca.OP_INPUT else tuple(new_id[a] for a in v.args)
+        if v.op == ca.OP_DIV and v.args[1] in shared:
+            if args[1] not in recip:
+                out.append(em.Value(ca.OP_INV, (args[1],), None, 0.0))
+                recip[args[1]] = len(out) - 1
+            out.append(em.Value(ca.OP_MUL, (args[0], recip[args[1]]), None, 0.0))
+        else:
+            out.append(dataclasses.replace(v, args=args))
+        new_id[i] = len(out) - 1
+    return out
+
+
+TRIG_CALL = re.compile(r"= (sin|cos)\(")
+
+
+def _divisions(vals) -> int:
+    return sum(1 for v in vals if v.op == ca.OP_DIV)
+
+
+def headroom(model, k: gen.Kernel, info: dict, X: np.ndarray, work: Path, quick: bool) -> None:
+    """How far the controller kernel is from 30x the VM: the same graph built in what-if
+    variants (other compilers and flags, a division rewrite, the libm calls removed), each
+    timed in the same rounds as the VM so that the ratios share the machine's load."""
+    d = har.precision("double")
+    chunk = k.spec.chunk_size or gen.CHUNK_SIZE
+    recip_vals = share_reciprocals(list(k.plan.vals))
+    recip = dataclasses.replace(k, plan=em.plan_values(k.name, recip_vals, chunk))
+    trees = {}
+    n_calls = 0
+    for key, kern in (("base", k), ("recip", recip)):
+        for suffix in ("", "_no_trig"):
+            tree = work / (key + suffix)
+            gen.write_tree(gen.render(model, [kern], {}), tree)
+            if suffix:  # timing only: every sin/cos call becomes a multiply
+                src = tree / "double" / f"uvms_{k.name}.c"
+                text, n_calls = TRIG_CALL.subn("= 0.7 * (", src.read_text())
+                src.write_text(text)
+            trees[key + suffix] = tree
+    n_inv = sum(1 for v in recip_vals if v.op == ca.OP_INV) - sum(
+        1 for v in k.plan.vals if v.op == ca.OP_INV)
+    n_div = f"{_divisions(k.plan.vals)} divisions -> {_divisions(recip_vals)} + {n_inv} reciprocals"
+    native = ("-O3", "-march=native")
+    variants = [
+        ("as generated, gcc -O2", "base", "gcc", HOST_FLAGS),
+        ("as generated, clang -O2", "base", "clang", HOST_FLAGS),
+        ("as generated, gcc -O3 -march=native (not portable)", "base", "gcc", native),
+        (f"shared reciprocals ({n_div}; not bit-identical), gcc -O2", "recip", "gcc",
+         HOST_FLAGS),
+        (f"no sin/cos: the {n_calls} calls replaced by a multiply (wrong results), gcc -O2",
+         "base_no_trig", "gcc", HOST_FLAGS),
+        ("shared reciprocals + no sin/cos, gcc -O3 -march=native", "recip_no_trig", "gcc",
+         native),
+    ]
+    hs = [har.build_harness(trees[t], d, work / "build" / f"{t}_{cc}_{i}", compiler=cc,
+                            flags=flags) for i, (_, t, cc, flags) in enumerate(variants)]
+    calls = max(200, int(5e6 / k.function.n_instructions()))
+    rounds = 3 if quick else 7
+    c_ns = np.zeros((rounds, len(variants)))
+    vm_ns = np.zeros(rounds)
+    for r in range(rounds):
+        for i, h in enumerate(hs):
+            c_ns[r, i] = np.median(h.bench(k.name, X, calls, 3))
+        vm_ns[r] = vm_time(k.original, info, X, True)
+    ratio = vm_ns[:, None] / c_ns
+    _, y_base = hs[0].eval(k.name, X)
+    _, y_recip = hs[3].eval(k.name, X)
+    recip_err = float(np.max(np.abs(y_recip - y_base) / np.maximum(1.0, np.abs(y_base))))
+    print(f"Headroom of the controller kernel against {TARGETS['vm_ratio']:.0f}x (same graph, "
+          f"what-if builds; {rounds} rounds, each timing every build and the VM; median "
+          "(min-max)):")
+    print(f"  {'CasADi VM (map)':84s} {np.median(vm_ns):7.0f} ns "
+          f"({vm_ns.min():.0f}-{vm_ns.max():.0f})")
+    for i, (label, *_rest) in enumerate(variants):
+        print(f"  {label:84s} {np.median(c_ns[:, i]):7.0f} ns   VM/C {np.median(ratio[:, i]):5.1f}"
+              f" ({ratio[:, i].min():.1f}-{ratio[:, i].max():.1f})")
+    print(f"  shared reciprocals vs as generated: max relative difference {recip_err:.1e}")
+    best = int(np.argmax(np.median(ratio, axis=0)))
+    print(f"  best what-if: {variants[best][0]}: {np.median(ratio[:, best]):.1f}x "
+          f"(target >= {TARGETS['vm_ratio']:.0f}x; C would need "
+          f"{np.median(vm_ns) / TARGETS['vm_ratio']:.0f} ns)")
+
+
 # --------------------------------------------------------------------------- regeneration
 
 
@@ -489,6 +587,10 @@ def main(argv: list[str] | None = None) -> int:
                   f"newlib libm (target <= 1024 B)")
             print(f"  with trajectory_step: .text {fw_text} B; trajectory_step stack "
                   f"{sizes['trajectory_step']['stack']} B, {full['trajectory_step']} B with libm")
+            print()
+            log("headroom of the controller kernel (what-if builds) ...")
+            headroom(model, next(k for k in kernels if k.name == "cooperative_controller"),
+                     info, inputs["cooperative_controller"], work / "headroom", args.quick)
         print()
         log("regeneration after a parameter change ...")
         t = regeneration(args.params, work / "regen")
