@@ -9,6 +9,7 @@ figures.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -31,8 +32,14 @@ def _check_codegen(out: str) -> None:
     rows = {line.split()[0] for line in out.splitlines() if line.strip()}
     assert {k.name for k in KERNELS} <= rows
     for text in ("Controller step", "CasADi VM (map)", "numpy prototype",
-                 "Cortex-M4F float controller", "Regeneration after a parameter change"):
+                 "Cortex-M4F float controller", "Headroom of the controller kernel",
+                 "as generated, gcc -O2", "no sin/cos", "best what-if",
+                 "Regeneration after a parameter change"):
         assert text in out, text
+    # The what-if division rewrite computes the same controller (to the double tolerance of
+    # tests/test_codegen.py), so its timing is a fair what-if.
+    diff = re.search(r"shared reciprocals vs as generated: max relative difference (\S+)", out)
+    assert diff and float(diff.group(1)) < 1e-12, diff
 
 
 def _check_fmu(out: str) -> None:
