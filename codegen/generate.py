@@ -121,6 +121,13 @@ class Kernel:
         return self.spec.name
 
     @property
+    def work_size(self) -> int:
+        """Reals in the caller-owned work vector of the emitted C (``<FN>_SZ_W``): the values
+        that cross a chunk boundary, at least 1 (C has no empty arrays)."""
+        assert self.plan is not None
+        return max(self.plan.n_w, 1)
+
+    @property
     def indicators(self) -> list[Field]:
         return [o for o in self.outputs if o.indicator]
 
@@ -309,8 +316,8 @@ def render(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str] | No
 def _kernel_context(k: Kernel, p: Precision) -> dict[str, object]:
     fn = f"{p.prefix}_{k.name}"
     assert k.plan is not None
-    chunks, n_w = emit_chunks(k.plan, p, [x.ref("in") for x in k.inputs],
-                              [x.ref("out") for x in k.outputs])
+    chunks, _ = emit_chunks(k.plan, p, [x.ref("in") for x in k.inputs],
+                            [x.ref("out") for x in k.outputs])
     zero_lines = [f"{o.element('out', r, c)} = {p.literal(0.0)};"
                   for o in k.outputs for r, c in o.zeros()]
     by_name = {x.name: x for x in k.inputs}
@@ -323,7 +330,7 @@ def _kernel_context(k: Kernel, p: Precision) -> dict[str, object]:
         "k": k, "fn": fn, "FN": f"{p.macro}_{_c_ident(k.name)}", "chunks": chunks,
         "zero_lines": zero_lines, "decls": [_wrap_decl(p.ctype, c.values) for c in chunks],
         "checks": checks, "unused_inputs": [x for i, x in enumerate(k.inputs) if i not in used],
-        "sz_w": max(n_w, 1), "chunk_size": k.spec.chunk_size or CHUNK_SIZE,
+        "sz_w": k.work_size, "chunk_size": k.spec.chunk_size or CHUNK_SIZE,
     }
 
 
@@ -365,7 +372,7 @@ def manifest(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str],
                 "doc": k.spec.doc,
                 "n_instructions": int(k.function.n_instructions()),
                 "n_instructions_casadi_function": int(k.original.n_instructions()),
-                "sz_w": int(k.function.sz_w()),
+                "sz_w": k.work_size,
                 "ops": op_histogram(k.instrs),
                 "inputs": [_io_doc(x) for x in k.inputs],
                 "outputs": [_io_doc(x) for x in k.outputs],

@@ -200,7 +200,7 @@ def test_manifest(manifest, model, kernels, tree):
         assert info["n_instructions_casadi_function"] == k.original.n_instructions()
         header = (tree / "double" / f"uvms_{name}.h").read_text()
         sz = int(re.search(r"#define UVMS_\w+_SZ_W (\d+)", header).group(1))
-        assert info["sz_w"] == k.function.sz_w() and sz >= 1
+        assert info["sz_w"] == sz == k.work_size >= 1  # the C's work size, not CasADi's
     for path, digest in manifest["files"].items():
         import hashlib
 
