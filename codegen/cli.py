@@ -37,30 +37,56 @@ def add_generate_parser(subparsers: argparse._SubParsersAction) -> argparse.Argu
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    """Handler of ``uvms generate``; ParameterError propagates (uvms main: exit 2)."""
+    """Handler of ``uvms generate``; ParameterError propagates (uvms main: exit 2). An output
+    directory that cannot take the tree is exit 2 with a one-line error (checked before the
+    model is built, and again before anything is written)."""
     from modeling.model import build_model
 
-    from .generate import compare_trees, generate_files, log_stderr, write_tree
+    from .generate import (
+        OutputError,
+        check_output_dir,
+        compare_trees,
+        generate_files,
+        log_stderr,
+        write_tree,
+    )
 
     t0 = time.perf_counter()
-    params = load_params(args.params)
-    log_stderr(f"building the model from {params.source} ...")
-    model = build_model(params)
-    log_stderr(f"model built in {model.build_seconds:.2f} s")
-    files = generate_files(model, log=log_stderr)
     out: Path = args.out
-    if args.check:
-        with tempfile.TemporaryDirectory(prefix="uvms-generate-") as tmp:
-            write_tree(files, Path(tmp))
-            diff = compare_trees(Path(tmp), out)
-        print(diff.summary(str(out)), file=sys.stderr if diff.clean else sys.stdout)
-        log_stderr(f"check done in {time.perf_counter() - t0:.2f} s")
-        return 0 if diff.clean else 1
-    written, removed = write_tree(files, out)
+    try:
+        if not args.check:
+            check_output_dir(out)
+        params = load_params(args.params)
+        log_stderr(f"building the model from {params.source} ...")
+        model = build_model(params)
+        log_stderr(f"model built in {model.build_seconds:.2f} s")
+        files = generate_files(model, log=log_stderr)
+        if args.check:
+            with tempfile.TemporaryDirectory(prefix="uvms-generate-") as tmp:
+                write_tree(files, Path(tmp))
+                diff = compare_trees(Path(tmp), out)
+            print(diff.summary(str(out), _rerun_command(args)),
+                  file=sys.stderr if diff.clean else sys.stdout)
+            log_stderr(f"check done in {time.perf_counter() - t0:.2f} s")
+            return 0 if diff.clean else 1
+        written, removed = write_tree(files, out)
+    except OutputError as exc:
+        print(f"uvms generate: error: {exc}", file=sys.stderr)
+        return 2
     log_stderr(f"{len(files)} files in {out}: {len(written)} written, "
                f"{len(files) - len(written)} unchanged, {len(removed)} stale removed "
                f"({time.perf_counter() - t0:.2f} s)")
     return 0
+
+
+def _rerun_command(args: argparse.Namespace) -> str:
+    """The ``uvms generate`` command that repairs the checked tree."""
+    cmd = ["uvms generate"]
+    if Path(args.params).resolve() != DEFAULT_PARAMS_PATH.resolve():
+        cmd += ["--params", str(args.params)]
+    if Path(args.out).resolve() != DEFAULT_OUT.resolve():
+        cmd += ["--out", str(args.out)]
+    return " ".join(cmd)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

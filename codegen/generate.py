@@ -406,24 +406,60 @@ def generate_files(model: UVMSModel, specs: Iterable[KernelSpec] = KERNELS,
     return render(model, kernels, skipped)
 
 
+class OutputError(RuntimeError):
+    """The output directory cannot take the generated tree (not a directory, not writable, or
+    it holds files that the generator did not write)."""
+
+
+def _owned_dirs(files: dict[str, str]) -> set[str]:
+    """Directories (relative, "." for the top) that the generator writes into."""
+    return {Path(rel).parent.as_posix() for rel in files}
+
+
+def _generated(path: Path) -> bool:
+    return BANNER_MARK in _head(path)
+
+
+def check_output_dir(out: Path, files: dict[str, str] | None = None) -> None:
+    """Raise OutputError unless ``out`` can take the tree: a directory (or absent), and every
+    file the tree would overwrite carries the banner (hand-written files are never touched)."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out} exists and is not a directory")
+    if files is None or not out.is_dir():
+        return
+    foreign = sorted(rel for rel in files if (out / rel).is_file() and not _generated(out / rel))
+    if foreign:
+        raise OutputError(
+            f"{out} holds {len(foreign)} file(s) that uvms codegen did not write (no banner), "
+            f"which generating would overwrite: {', '.join(foreign[:5])}"
+            f"{' ...' if len(foreign) > 5 else ''}; move them or choose another --out")
+
+
 def write_tree(files: dict[str, str], out: Path) -> tuple[list[str], list[str]]:
     """Write ``files`` under ``out`` (only files whose content changed), and remove stale
-    generated files (those carrying the banner) that are no longer produced.
-    Returns (written, removed) relative paths."""
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for rel, text in sorted(files.items()):
-        path = out / rel
-        path.parent.mkdir(parents=True, exist_ok=True)
-        data = text.encode()
-        if not path.is_file() or path.read_bytes() != data:
-            path.write_bytes(data)
-            written.append(rel)
-    removed = []
-    for rel in sorted(_tree(out)):
-        if rel not in files and BANNER_MARK in _head(out / rel):
-            (out / rel).unlink()
-            removed.append(rel)
+    generated files (those carrying the banner, in the directories the generator writes) that
+    are no longer produced. Files without the banner are never overwritten or removed
+    (OutputError before anything is written). Returns (written, removed) relative paths."""
+    check_output_dir(out, files)
+    written, removed = [], []
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for rel, text in sorted(files.items()):
+            path = out / rel
+            path.parent.mkdir(parents=True, exist_ok=True)
+            data = text.encode()
+            if not path.is_file() or path.read_bytes() != data:
+                path.write_bytes(data)
+                written.append(rel)
+        owned = _owned_dirs(files)
+        for rel in sorted(_tree(out)):
+            if (Path(rel).parent.as_posix() in owned and rel not in files
+                    and _generated(out / rel)):
+                (out / rel).unlink()
+                removed.append(rel)
+    except OSError as exc:
+        raise OutputError(f"cannot write {out}: {exc.strerror or exc} "
+                          f"({exc.filename or out})") from None
     return written, removed
 
 
@@ -445,39 +481,70 @@ def _head(path: Path) -> str:
 class TreeDiff:
     differing: list[tuple[str, int, str, str]]  # path, first differing line, expected, actual
     missing: list[str]  # produced by the generator, absent from the tree
-    extra: list[str]  # in the tree, not produced by the generator
+    extra: list[str]  # generated files (banner) in the tree that are no longer produced
+    foreign: list[str] = field(default_factory=list)  # files without banner: not checked
+    problem: str = ""  # the tree is not a directory
 
     @property
     def clean(self) -> bool:
-        return not (self.differing or self.missing or self.extra)
+        return not (self.differing or self.missing or self.extra or self.problem)
 
-    def summary(self, tree: str) -> str:
+    def summary(self, tree: str, command: str = "uvms generate") -> str:
+        notes = [f"  not checked (no banner, not written by uvms codegen): {f}"
+                 for f in self.foreign]
         if self.clean:
-            return f"{tree} is up to date"
+            return "\n".join([f"{tree} is up to date", *notes])
+        if self.problem:
+            return f"{tree} is stale: {self.problem}; run `{command}` to create it"
         lines = [f"{tree} is stale: {len(self.differing)} differing, {len(self.missing)} "
-                 f"missing, {len(self.extra)} extra file(s); run `uvms generate` to update"]
+                 f"missing, {len(self.extra)} extra file(s); run `{command}` to update"]
         for path, line, exp, act in self.differing:
             lines.append(f"  differs: {path} (first difference at line {line})")
             lines.append(f"    expected: {exp[:160]}")
             lines.append(f"    found:    {act[:160]}")
         lines += [f"  missing: {m}" for m in self.missing]
-        lines += [f"  extra:   {e}" for e in self.extra]
-        return "\n".join(lines)
+        lines += [f"  extra:   {e} (generated, no longer produced)" for e in self.extra]
+        return "\n".join(lines + notes)
+
+
+def _line_ending(line: str) -> str:
+    return {"\r\n": "CRLF", "\n": "LF", "\r": "CR"}.get(line[len(line.rstrip("\r\n")):],
+                                                      "none")
+
+
+def _first_difference(a: bytes, b: bytes) -> tuple[int, str, str]:
+    """(line number, expected, found) of the first differing line; when only the line ending
+    differs, both texts say so."""
+    la = a.decode("utf-8", "replace").splitlines(keepends=True)
+    lb = b.decode("utf-8", "replace").splitlines(keepends=True)
+    i = next((i for i, (x, y) in enumerate(zip(la, lb, strict=False)) if x != y),
+             min(len(la), len(lb)))
+    x = la[i] if i < len(la) else None
+    y = lb[i] if i < len(lb) else None
+    if x is not None and y is not None and x.rstrip("\r\n") == y.rstrip("\r\n"):
+        return (i + 1, f"line ending {_line_ending(x)}: {x.rstrip(chr(13) + chr(10))}",
+                f"line ending {_line_ending(y)}: {y.rstrip(chr(13) + chr(10))}")
+    return (i + 1, "<end of file>" if x is None else x.rstrip("\r\n"),
+            "<end of file>" if y is None else y.rstrip("\r\n"))
 
 
 def compare_trees(expected_root: Path, actual_root: Path) -> TreeDiff:
+    """Differences of ``actual_root`` from the freshly generated ``expected_root``. Files of
+    ``actual_root`` without the banner are listed as foreign, not as differences."""
+    if actual_root.exists() and not actual_root.is_dir():
+        return TreeDiff([], [], [], problem=f"{actual_root} is not a directory")
+    if not actual_root.exists():
+        return TreeDiff([], [], [], problem=f"{actual_root} does not exist")
     exp, act = _tree(expected_root), _tree(actual_root)
     differing = []
     for rel in sorted(exp & act):
         a, b = (expected_root / rel).read_bytes(), (actual_root / rel).read_bytes()
         if a != b:
-            la = a.decode("utf-8", "replace").splitlines()
-            lb = b.decode("utf-8", "replace").splitlines()
-            i = next((i for i, (x, y) in enumerate(zip(la, lb, strict=False)) if x != y),
-                     min(len(la), len(lb)))
-            differing.append((rel, i + 1, la[i] if i < len(la) else "<end of file>",
-                              lb[i] if i < len(lb) else "<end of file>"))
-    return TreeDiff(differing, sorted(exp - act), sorted(act - exp))
+            differing.append((rel, *_first_difference(a, b)))
+    others = sorted(act - exp)
+    extra = [rel for rel in others if _generated(actual_root / rel)]
+    foreign = [rel for rel in others if rel not in extra]
+    return TreeDiff(differing, sorted(exp - act), extra, foreign)
 
 
 def log_stderr(msg: str) -> None:

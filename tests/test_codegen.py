@@ -505,18 +505,54 @@ def test_check_passes_on_committed_tree_and_fails_on_modified(tmp_path, capsys):
     lines = f.read_text().splitlines(keepends=True)
     lines[40] = "    /* hand edit */\n"
     f.write_text("".join(lines))
+    crlf = bad / "double" / "uvms_closure.h"
+    crlf.write_bytes(crlf.read_bytes().replace(b"\n", b"\r\n"))
     (bad / "float" / "uvmsf_J_b.h").unlink()
     (bad / "float" / "notes.txt").write_text("x\n")
+    banner = (bad / "float" / "uvmsf_J_f.h").read_text().splitlines()[0]
+    (bad / "float" / "uvmsf_old.h").write_text(banner + "\n")  # generated, no longer produced
     capsys.readouterr()
     assert gen_cli.main(["generate", "--check", "--out", str(bad)]) == 1
     out = capsys.readouterr().out
     assert "differs: double/uvms_closure.c (first difference at line 41)" in out
     assert "/* hand edit */" in out
-    assert "missing: float/uvmsf_J_b.h" in out and "extra:   float/notes.txt" in out
-    # Regenerating repairs it (the stale extra file without banner is left alone).
+    assert "differs: double/uvms_closure.h (first difference at line 1)" in out
+    assert "expected: line ending LF: /* generated" in out
+    assert "found:    line ending CRLF: /* generated" in out
+    assert "missing: float/uvmsf_J_b.h" in out and "extra:   float/uvmsf_old.h" in out
+    assert "not checked (no banner, not written by uvms codegen): float/notes.txt" in out
+    assert f"run `uvms generate --out {bad}` to update" in out
+    # Regenerating repairs it: the stale generated file goes, the file without banner stays.
     assert gen_cli.main(["generate", "--out", str(bad)]) == 0
-    (bad / "float" / "notes.txt").unlink()
+    assert not (bad / "float" / "uvmsf_old.h").exists() and (bad / "float" / "notes.txt").exists()
     assert gen_cli.main(["generate", "--check", "--out", str(bad)]) == 0
+
+
+def test_output_directory_errors(tmp_path, capsys):
+    """An --out that cannot take the tree is a one-line error (exit 2); files without the
+    banner are never overwritten, and nothing outside the generator's directories is removed."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x\n")
+    capsys.readouterr()
+    assert gen_cli.main(["generate", "--out", str(a_file)]) == 2
+    assert f"error: {a_file} exists and is not a directory" in capsys.readouterr().err
+    assert gen_cli.main(["generate", "--check", "--out", str(tmp_path / "absent")]) == 1
+    assert f"{tmp_path / 'absent'} does not exist" in capsys.readouterr().out
+
+    mine = tmp_path / "mine"
+    (mine / "sub").mkdir(parents=True)
+    (mine / "README.md").write_text("my notes\n")
+    assert gen_cli.main(["generate", "--out", str(mine)]) == 2
+    err = capsys.readouterr().err
+    assert "did not write (no banner)" in err and "README.md" in err
+    assert (mine / "README.md").read_text() == "my notes\n" and not (mine / "double").exists()
+
+    (mine / "README.md").unlink()
+    banner = (COMMITTED / "double" / "uvms_closure.h").read_text().splitlines()[0]
+    (mine / "sub" / "kept.h").write_text(banner + "\n")  # not a directory the generator owns
+    assert gen_cli.main(["generate", "--out", str(mine)]) == 0
+    assert (mine / "sub" / "kept.h").exists()
+    assert gen.compare_trees(COMMITTED, mine).differing == []
 
 
 def test_uvms_command_has_generate():
