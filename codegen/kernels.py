@@ -165,7 +165,8 @@ FIELD_DOCS: dict[str, str] = {
     "d_q_all_dot": "directional derivative of q_all_dot [{all}]",
     "d_u": "directional derivative of u [{independent}]",
     "rho_G_v": "singularity indicator of G_v, |det| / prod(row norms), in [0, 1]",
-    "rho_M_hat": "singularity indicator of M_hat, det / prod(diagonal), in [0, 1]",
+    "rho_M_hat": "singularity indicator of M_hat, det / prod(diagonal) if M_hat is positive "
+                 "definite (leading minors > 0), else 0; in [0, 1]",
 }
 
 
@@ -187,18 +188,28 @@ def singularity_indicator(A: ca.SX, kind: str) -> ca.SX:
 
     general: |det A| / prod_i ||row_i||_2 (Hadamard's inequality gives rho <= 1; invariant under
     row scaling, so mixed units of the equations do not matter; rho^(1/n) <= sigma_min of the
-    row-normalised matrix <= rho n^((n-1)/2)); spd: det A / prod_i A_ii (invariant under the
-    symmetric scaling D A D that a change of units makes).
+    row-normalised matrix <= rho n^((n-1)/2)).
+
+    spd: det A / prod_i A_ii when every leading principal minor of A is positive (Sylvester's
+    criterion: A is symmetric positive definite), else 0. Invariant under the symmetric scaling
+    D A D that a change of units makes; in (0, 1] by Hadamard's inequality for SPD matrices. A
+    symmetric matrix that is not positive definite (a broken parameter set) gives 0, also when
+    its determinant is positive (e.g. two negative eigenvalues).
     """
     n = A.shape[0]
     if A.shape != (n, n):
         raise ValueError(f"singularity indicator of a non-square {A.shape} matrix")
+    if kind not in ("general", "spd"):
+        raise ValueError(f"unknown matrix kind {kind!r}")
     scale = ca.SX(1)
     for i in range(n):
         scale = scale * (ca.norm_2(A[i, :]) if kind == "general" else A[i, i])
-    if kind not in ("general", "spd"):
-        raise ValueError(f"unknown matrix kind {kind!r}")
-    return ca.fabs(ca.det(A)) / scale
+    if kind == "general":
+        return ca.fabs(ca.det(A)) / scale
+    positive_minors = ca.SX(1)
+    for k in range(1, n + 1):
+        positive_minors = ca.logic_and(positive_minors, ca.det(A[:k, :k]) > 0)
+    return ca.if_else(positive_minors, ca.det(A) / scale, 0)
 
 
 def kernel_function(spec: KernelSpec, f: ca.Function, model: UVMSModel) -> ca.Function:

@@ -36,7 +36,7 @@ typedef struct uvms_plant_dynamics_jvp_out {
     double d_q_u_ddot[3]; /**< directional derivative of q_u_ddot [W1 W2 W3] */
     double d_q_all_dot[13]; /**< directional derivative of q_all_dot [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve] */
     double rho_G_v; /**< singularity indicator of G_v, |det| / prod(row norms), in [0, 1] */
-    double rho_M_hat; /**< singularity indicator of M_hat, det / prod(diagonal), in [0, 1] */
+    double rho_M_hat; /**< singularity indicator of M_hat, det / prod(diagonal) if M_hat is positive definite (leading minors > 0), else 0; in [0, 1] */
 } uvms_plant_dynamics_jvp_out;
 
 /** Caller-owned workspace of uvms_plant_dynamics_jvp(); its contents are scratch. */
@@ -61,9 +61,9 @@ typedef struct uvms_plant_dynamics_jvp_work {
  *
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
- *   out->rho_M_hat >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of M_hat, det / prod(diagonal), in [0, 1]
+ *   out->rho_M_hat >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of M_hat, det / prod(diagonal) if M_hat is positive definite (leading minors > 0), else 0; in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 17953 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 17960 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

@@ -32,7 +32,7 @@ typedef struct uvmsf_constrained_forward_dynamics_out {
     float q_u_ddot[3]; /**< independent joint accelerations [W1 W2 W3] (rad/s^2) */
     float q_all_dot[13]; /**< rates of all coordinates [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve] (eta_dot: NED rates, rad/s) */
     float rho_G_v; /**< singularity indicator of G_v, |det| / prod(row norms), in [0, 1] */
-    float rho_M_hat; /**< singularity indicator of M_hat, det / prod(diagonal), in [0, 1] */
+    float rho_M_hat; /**< singularity indicator of M_hat, det / prod(diagonal) if M_hat is positive definite (leading minors > 0), else 0; in [0, 1] */
 } uvmsf_constrained_forward_dynamics_out;
 
 /** Caller-owned workspace of uvmsf_constrained_forward_dynamics(); its contents are scratch. */
@@ -58,9 +58,9 @@ typedef struct uvmsf_constrained_forward_dynamics_work {
  *
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
- *   out->rho_M_hat >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of M_hat, det / prod(diagonal), in [0, 1]
+ *   out->rho_M_hat >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of M_hat, det / prod(diagonal) if M_hat is positive definite (leading minors > 0), else 0; in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 6478 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 6485 scalar operations.
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)
