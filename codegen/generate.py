@@ -1,7 +1,7 @@
 """Render generated_c/ from a model: kernels, headers, manifest (see docs/codegen.md).
 
 ``render(model)`` returns the whole tree as {relative path: text}; ``write_tree`` writes it,
-``compare_tree`` diffs a directory against it. Output is a pure function of the parameter file's
+``compare_trees`` diffs a directory against it. Output is a pure function of the parameter file's
 content, its name and the generator and CasADi versions: no timestamps, no absolute paths,
 sorted everything, so regeneration is byte-identical.
 """
@@ -119,6 +119,11 @@ class Kernel:
     @property
     def name(self) -> str:
         return self.spec.name
+
+    def check_descriptions(self) -> list[str]:
+        """The input-domain checks in words, as the header and the manifest state them."""
+        dims = {x.name: x.dims for x in self.inputs}
+        return [c.describe(scalar=not dims[c.field]) for c in self.spec.checks]
 
     @property
     def work_size(self) -> int:
@@ -287,9 +292,16 @@ def render(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str] | No
     indices = [(_c_ident(n), i) for i, n in enumerate(names)]
     files["uvms_status.h"] = env.get_template("uvms_status.h.j2").render(**common)
     files["uvms_model.h"] = env.get_template("uvms_model.h.j2").render(
-        **common, dims={"N_ALL": lay.n_all, "N_R": lay.n_r, "N_U": len(lay.independent),
-                        "N_W": lay.n_w, "N_C": lay.n_c, "N_ZETA": lay.n_r,
-                        "N_CLOSURE": model.functions["closure"].size1_out(0)},
+        **common, dims=[
+            ("N_ALL", lay.n_all, "coordinates in q_all: vehicle pose, joints, valve"),
+            ("N_R", lay.n_r, "active coordinates q_r (vehicle pose and joints), also the "
+             "number of actuated efforts tau_r"),
+            ("N_U", len(lay.independent), "independent joints q_u (the working arm)"),
+            ("N_W", lay.n_w, "joints of the working arm"),
+            ("N_C", lay.n_c, "joints of the clamping arm"),
+            ("N_ZETA", lay.n_r, "actuated velocities zeta = [nu; q_w_dot; q_c_dot]"),
+            ("N_CLOSURE", model.functions["closure"].size1_out(0), "closure equations g"),
+        ],
         indices=indices, independent=[names[i] for i in lay.independent],
         modes=[(_c_ident(n), v) for n, v in sorted(controller_modes().items(),
                                                      key=lambda kv: kv[1])])
@@ -322,9 +334,9 @@ def _kernel_context(k: Kernel, p: Precision) -> dict[str, object]:
                   for o in k.outputs for r, c in o.zeros()]
     by_name = {x.name: x for x in k.inputs}
     checks = []
-    for c in k.spec.checks:
+    for c, desc in zip(k.spec.checks, k.check_descriptions(), strict=True):
         loop, cond = _check_c(c, by_name[c.field], p)
-        checks.append({"loop": loop, "cond": cond, "desc": c.describe()})
+        checks.append({"loop": loop, "cond": cond, "desc": desc})
     used = _used_inputs(k)
     return {
         "k": k, "fn": fn, "FN": f"{p.macro}_{_c_ident(k.name)}", "chunks": chunks,
@@ -376,7 +388,7 @@ def manifest(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str],
                 "ops": op_histogram(k.instrs),
                 "inputs": [_io_doc(x) for x in k.inputs],
                 "outputs": [_io_doc(x) for x in k.outputs],
-                "checks": [c.describe() for c in k.spec.checks],
+                "checks": k.check_descriptions(),
                 "singularity_indicators": [f"rho_{s.matrix} ({s.kind})" for s in k.spec.singular],
             } for k in kernels
         },

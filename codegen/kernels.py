@@ -39,11 +39,12 @@ class Check:
     index: int | None = None
     one_of: tuple[float, ...] = ()
 
-    def describe(self) -> str:
+    def describe(self, scalar: bool = False) -> str:
+        """The condition in words; ``scalar``: the field is a single value (no "every entry")."""
         target = self.field if self.index is None else f"{self.field}[{self.index}]"
         if self.one_of:
             return f"{target} is one of {', '.join(f'{v:g}' for v in self.one_of)}"
-        every = "every entry of " if self.index is None else ""
+        every = "every entry of " if self.index is None and not scalar else ""
         return f"{every}{target} {self.op} {self.value:g}"
 
 
@@ -96,13 +97,15 @@ KERNELS: tuple[KernelSpec, ...] = (
                "J_f^T tau_valve - n_hat), and q_all_dot = Lambda q_u_dot.",
                singular=(G_V, M_HAT), checks=FRICTION),
     KernelSpec("trajectory_step",
-               "One step of the desired trajectory (DESIGN.md 2.5): integrates q_all_d over dt "
-               "at time t and gives the desired independent velocity q_u_dot_d.",
+               "One step of the desired trajectory (minimum actuated velocity, paper eq. 12-13 "
+               "as corrected in modeling/controller.py): integrates q_all_d over dt at time t "
+               "and gives the desired independent velocity q_u_dot_d.",
                source="controller", singular=(Singular("G_v", rename=(("q_all", "q_all_d"),)),),
                checks=(Check("dt", ">", 0.0),)),
     KernelSpec("cooperative_controller",
-               "Cooperative controller (DESIGN.md 2.6): u = K_D e_dot + K_P e, "
-               "tau_r = (F^T)^#_W u + tau_dis with disturbance compensation.",
+               "Cooperative controller (paper eq. 14-20, 24-25; modeling/controller.py): "
+               "u = K_D e_dot + K_P e, tau_r = (F^T)^#_W u + tau_dis with disturbance "
+               "compensation.",
                source="controller", singular=(G_V,),
                checks=(Check("weights", ">", 0.0), Check("mode", one_of=CONTROLLER_MODES)),
                # Chunks of at most 600 instructions (3 for the default model): a few % more

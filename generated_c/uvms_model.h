@@ -16,27 +16,47 @@
 #define UVMS_CASADI_VERSION "3.8.2"
 
 /* Dimensions. */
+/** Number of coordinates in q_all: vehicle pose, joints, valve. */
 #define UVMS_N_ALL 13
+/** Number of active coordinates q_r (vehicle pose and joints), also the number of actuated efforts tau_r. */
 #define UVMS_N_R 12
+/** Number of independent joints q_u (the working arm). */
 #define UVMS_N_U 3
+/** Number of joints of the working arm. */
 #define UVMS_N_W 3
+/** Number of joints of the clamping arm. */
 #define UVMS_N_C 3
+/** Number of actuated velocities zeta = [nu; q_w_dot; q_c_dot]. */
 #define UVMS_N_ZETA 12
+/** Number of closure equations g. */
 #define UVMS_N_CLOSURE 10
 
 /* Index of each coordinate in q_all (q_r = the first UVMS_N_R of them). */
+/** Index of X in q_all. */
 #define UVMS_IDX_X 0
+/** Index of Y in q_all. */
 #define UVMS_IDX_Y 1
+/** Index of Z in q_all. */
 #define UVMS_IDX_Z 2
+/** Index of PHI in q_all. */
 #define UVMS_IDX_PHI 3
+/** Index of THETA in q_all. */
 #define UVMS_IDX_THETA 4
+/** Index of PSI in q_all. */
 #define UVMS_IDX_PSI 5
+/** Index of W1 in q_all. */
 #define UVMS_IDX_W1 6
+/** Index of W2 in q_all. */
 #define UVMS_IDX_W2 7
+/** Index of W3 in q_all. */
 #define UVMS_IDX_W3 8
+/** Index of C1 in q_all. */
 #define UVMS_IDX_C1 9
+/** Index of C2 in q_all. */
 #define UVMS_IDX_C2 10
+/** Index of C3 in q_all. */
 #define UVMS_IDX_C3 11
+/** Index of VALVE in q_all. */
 #define UVMS_IDX_VALVE 12
 
 /* Independent joints q_u: W1 W2 W3. */

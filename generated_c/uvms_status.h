@@ -27,10 +27,10 @@
 
 /**
  * Threshold on the singularity indicators rho in [0, 1] (see docs/codegen.md): rho(G_v) =
- * |det G_v| / prod(row norms), rho(M_hat) = det M_hat / prod(diagonal). 1e-4 corresponds to
- * cond(G_v) of about 1e3, where single precision keeps about four digits. Same default for
- * both precisions so the FMU (double) and the firmware (float) flag the same configurations;
- * override with -DUVMS_NEAR_SINGULAR_TOL=...
+ * |det G_v| / prod(row norms), rho(M_hat) = det M_hat / prod(diagonal) (0 unless M_hat is
+ * positive definite). 1e-4 corresponds to cond(G_v) of about 1e3, where single precision keeps
+ * about four digits. Same default for both precisions so the FMU (double) and the firmware
+ * (float) flag the same configurations; override with -DUVMS_NEAR_SINGULAR_TOL=...
  */
 #ifndef UVMS_NEAR_SINGULAR_TOL
 #define UVMS_NEAR_SINGULAR_TOL 0.0001

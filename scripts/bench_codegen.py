@@ -41,7 +41,10 @@ from modeling.params import DEFAULT_PARAMS_PATH, load_params  # noqa: E402
 from modeling.plant import plant_substeps  # noqa: E402
 
 HOST_FLAGS = ("-O2",)
-M4F_FLAGS = (*har.CORTEX_M4F, "-O2", "-ffunction-sections", "-fdata-sections")
+# -std=c99 as in the tests (tests/test_codegen.py): ISO mode also turns off the contraction of
+# a * b + c into fused multiply-adds, so the sizes are those of the build whose results the
+# float tests check (gnu17's -ffp-contract=fast gives about 17 % smaller code).
+M4F_FLAGS = (*har.CORTEX_M4F, "-std=c99", "-O2", "-ffunction-sections", "-fdata-sections")
 FIRMWARE = ("trajectory_step", "cooperative_controller")  # what the controller firmware runs
 TARGETS = {"vm_ratio": 30.0, "numpy_ratio": 100.0, "text": 48 * 1024, "stack": 1024,
            "regen": 10.0}
@@ -151,7 +154,7 @@ def linked_stack(tree: Path, name: str, build: Path) -> int:
     build.mkdir(parents=True, exist_ok=True)
     (build / f"{fn}_main.c").write_text(LINK_MAIN.render(fn=fn))
     elf = build / f"{fn}.elf"
-    subprocess.run([har.tool("arm-none-eabi-gcc"), *M4F_FLAGS, "-std=c99", "-I",
+    subprocess.run([har.tool("arm-none-eabi-gcc"), *M4F_FLAGS, "-I",
                     str(tree / "float"), str(build / f"{fn}_main.c"),
                     str(tree / "float" / f"{fn}.c"), "-specs=nosys.specs",
                     "-Wl,--gc-sections", "-lm", "-o", str(elf)], check=True,

@@ -234,6 +234,55 @@ def test_generated_code_includes_only_math_h(tree):
                                                       text, re.M), f
 
 
+@pytest.mark.parametrize("compiler", ["gcc", "arm-none-eabi-gcc"])
+def test_no_mutable_static_state(compiled, compiler):
+    """No writable static storage in any generated object (size: .data and .bss are empty), so
+    the functions are reentrant with the caller's workspace as their only scratch."""
+    size = har.tool("arm-none-eabi-size" if compiler.startswith("arm") else "size")
+    precs = ["float"] if compiler.startswith("arm") else ["double", "float"]
+    for prec in precs:
+        res = compiled(compiler, prec)
+        assert not har.failures(res), har.failures(res)
+        out = subprocess.run([size, *map(str, (r.obj for r in res))], capture_output=True,
+                             text=True, check=True).stdout.splitlines()[1:]
+        assert len(out) == len(res)
+        for line in out:
+            text, data, bss = (int(x) for x in line.split()[:3])
+            assert text > 0 and data == 0 and bss == 0, line
+
+
+def test_fast_math_is_refused(tree, tmp_path):
+    """The NaN/Inf checks need IEEE semantics: every generated .c stops the build under
+    -ffast-math with a message saying why."""
+    for prec in ("double", "float"):
+        p = har.precision(prec)
+        src = tree / prec / f"{p.prefix}_closure.c"
+        r = subprocess.run([har.tool("gcc"), "-std=c99", "-ffast-math", "-I", str(tree / prec),
+                            "-c", str(src), "-o", str(tmp_path / f"{prec}.o")],
+                           capture_output=True, text=True)
+        assert r.returncode != 0 and "needs IEEE semantics" in r.stderr, r.stderr
+
+
+def test_status_names(tree, tmp_path):
+    """uvms_status_name() names every status macro of uvms_status.h (and an unknown code);
+    the header compiles on its own with the warning flags."""
+    header = (tree / "uvms_status.h").read_text()
+    codes = dict((int(v), k) for k, v in re.findall(r"#define (UVMS_(?:OK|ERR_\w+)) (\d+)",
+                                                     header))
+    assert set(codes) == set(range(6))
+    main = tmp_path / "names.c"
+    main.write_text('#include <stdio.h>\n#include "uvms_status.h"\nint main(void)\n{\n'
+                    '    int s;\n    for (s = -1; s <= 6; ++s) printf("%d %s\\n", s, '
+                    'uvms_status_name(s));\n    return 0;\n}\n')
+    exe = tmp_path / "names"
+    subprocess.run([har.tool("gcc"), *har.WARNINGS, "-I", str(tree), str(main), "-o", str(exe)],
+                   check=True)
+    out = dict(line.split(" ", 1) for line in subprocess.run(
+        [str(exe)], capture_output=True, text=True, check=True).stdout.splitlines())
+    for s in range(-1, 7):
+        assert out[str(s)] == codes.get(s, "UVMS_UNKNOWN_STATUS"), s
+
+
 LIBM = ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sqrt", "exp", "log", "pow",
         "fabs", "fmin", "fmax", "floor", "ceil", "fmod", "sinh", "cosh", "tanh", "asinh",
         "acosh", "atanh", "erf", "log1p", "expm1", "hypot", "copysign", "remainder")
@@ -295,7 +344,7 @@ def test_double_matches_casadi(manifest, harness, vectors, wide, references, ker
         f"{n} {e:.1e}" for n, e in report))
 
 
-def test_float_matches_casadi(manifest, harness, vectors, wide, references):
+def test_float_matches_casadi(manifest, harness, vectors, wide, references, kernels):
     """float C vs CasADi at the task samples and the random closed configurations: per output,
     max error <= 1e-4 x the output's max-norm over the valve task (the closure residual is
     zero there: it is checked at the off-loop inputs, against their max-norm). Off-loop
@@ -309,7 +358,9 @@ def test_float_matches_casadi(manifest, harness, vectors, wide, references):
         n for n, i in manifest["functions"].items() if i["source"] == "fmu"}
     for name, info in floats.items():
         vec = vectors[name]
-        ref = references[name][0]
+        # Results from the unmodified model Function, indicators from the kernel Function.
+        orig = ver.reference(kernels[0][name].original, info, vec.X)
+        ref = np.hstack([orig, references[name][0][:, orig.shape[1]:]])
         st, Y = hf.eval(name, vec.X)
         assert np.isfinite(Y).all()
         assert (st == OK).all(), f"{name}: float status {set(st)} near the task"

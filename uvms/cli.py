@@ -1,4 +1,4 @@
-"""``uvms`` command: a thin layer over modeling/ (and, later, codegen/ and validation/)."""
+"""``uvms`` command: a thin layer over modeling/, codegen/ and validation/."""
 
 from __future__ import annotations
 

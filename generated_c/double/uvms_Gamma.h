@@ -14,8 +14,9 @@ extern "C" {
 
 /** Size of the work vector of uvms_Gamma (number of double). */
 #define UVMS_GAMMA_SZ_W 130
-/** Number of input / output values (sizes of the packed structs in double). */
+/** Number of input values: sizeof(uvms_Gamma_in) / sizeof(double) (the struct is packed). */
 #define UVMS_GAMMA_N_IN 13
+/** Number of output values: sizeof(uvms_Gamma_out) / sizeof(double) (the struct is packed). */
 #define UVMS_GAMMA_N_OUT 37
 
 /** Inputs of uvms_Gamma(). */
@@ -43,7 +44,8 @@ typedef struct uvms_Gamma_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 909 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 909 CasADi instructions
+ * (arithmetic, libm calls, constants, input reads and output writes).
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

@@ -14,8 +14,9 @@ extern "C" {
 
 /** Size of the work vector of uvms_constraint_jacobian (number of double). */
 #define UVMS_CONSTRAINT_JACOBIAN_SZ_W 77
-/** Number of input / output values (sizes of the packed structs in double). */
+/** Number of input values: sizeof(uvms_constraint_jacobian_in) / sizeof(double) (the struct is packed). */
 #define UVMS_CONSTRAINT_JACOBIAN_N_IN 13
+/** Number of output values: sizeof(uvms_constraint_jacobian_out) / sizeof(double) (the struct is packed). */
 #define UVMS_CONSTRAINT_JACOBIAN_N_OUT 130
 
 /** Inputs of uvms_constraint_jacobian(). */
@@ -39,7 +40,8 @@ typedef struct uvms_constraint_jacobian_work {
  * in->q_all: all coordinates [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve] (m, rad)
  * out->constraint_jacobian: G = dg/dq_all, row-major [equation][coordinate]
  *
- * Reentrant, no dynamic memory, no static state: 569 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 569 CasADi instructions
+ * (arithmetic, libm calls, constants, input reads and output writes).
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

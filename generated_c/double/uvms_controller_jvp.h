@@ -14,8 +14,9 @@ extern "C" {
 
 /** Size of the work vector of uvms_controller_jvp (number of double). */
 #define UVMS_CONTROLLER_JVP_SZ_W 426
-/** Number of input / output values (sizes of the packed structs in double). */
+/** Number of input values: sizeof(uvms_controller_jvp_in) / sizeof(double) (the struct is packed). */
 #define UVMS_CONTROLLER_JVP_N_IN 79
+/** Number of output values: sizeof(uvms_controller_jvp_out) / sizeof(double) (the struct is packed). */
 #define UVMS_CONTROLLER_JVP_N_OUT 16
 
 /** Inputs of uvms_controller_jvp(). */
@@ -67,7 +68,8 @@ typedef struct uvms_controller_jvp_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 4051 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 4051 CasADi instructions
+ * (arithmetic, libm calls, constants, input reads and output writes).
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

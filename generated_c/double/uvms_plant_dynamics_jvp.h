@@ -14,8 +14,9 @@ extern "C" {
 
 /** Size of the work vector of uvms_plant_dynamics_jvp (number of double). */
 #define UVMS_PLANT_DYNAMICS_JVP_SZ_W 1813
-/** Number of input / output values (sizes of the packed structs in double). */
+/** Number of input values: sizeof(uvms_plant_dynamics_jvp_in) / sizeof(double) (the struct is packed). */
 #define UVMS_PLANT_DYNAMICS_JVP_N_IN 71
+/** Number of output values: sizeof(uvms_plant_dynamics_jvp_out) / sizeof(double) (the struct is packed). */
 #define UVMS_PLANT_DYNAMICS_JVP_N_OUT 18
 
 /** Inputs of uvms_plant_dynamics_jvp(). */
@@ -63,7 +64,8 @@ typedef struct uvms_plant_dynamics_jvp_work {
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *   out->rho_M_hat >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of M_hat, det / prod(diagonal) if M_hat is positive definite (leading minors > 0), else 0; in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 17960 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 17960 CasADi instructions
+ * (arithmetic, libm calls, constants, input reads and output writes).
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

@@ -14,8 +14,9 @@ extern "C" {
 
 /** Size of the work vector of uvmsf_F (number of float). */
 #define UVMSF_F_SZ_W 133
-/** Number of input / output values (sizes of the packed structs in float). */
+/** Number of input values: sizeof(uvmsf_F_in) / sizeof(float) (the struct is packed). */
 #define UVMSF_F_N_IN 13
+/** Number of output values: sizeof(uvmsf_F_out) / sizeof(float) (the struct is packed). */
 #define UVMSF_F_N_OUT 37
 
 /** Inputs of uvmsf_F(). */
@@ -43,7 +44,8 @@ typedef struct uvmsf_F_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 957 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 957 CasADi instructions
+ * (arithmetic, libm calls, constants, input reads and output writes).
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)

@@ -14,8 +14,9 @@ extern "C" {
 
 /** Size of the work vector of uvmsf_n_hat (number of float). */
 #define UVMSF_N_HAT_SZ_W 404
-/** Number of input / output values (sizes of the packed structs in float). */
+/** Number of input values: sizeof(uvmsf_n_hat_in) / sizeof(float) (the struct is packed). */
 #define UVMSF_N_HAT_N_IN 16
+/** Number of output values: sizeof(uvmsf_n_hat_out) / sizeof(float) (the struct is packed). */
 #define UVMSF_N_HAT_N_OUT 4
 
 /** Inputs of uvmsf_n_hat(). */
@@ -45,7 +46,8 @@ typedef struct uvmsf_n_hat_work {
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *
- * Reentrant, no dynamic memory, no static state: 5508 scalar operations.
+ * Reentrant, no dynamic memory, no static state: 5508 CasADi instructions
+ * (arithmetic, libm calls, constants, input reads and output writes).
  *
  * @param in   inputs; must not overlap *out
  * @param out  outputs; all zero unless UVMS_OK (UVMS_ERR_NEAR_SINGULAR keeps rho_*)
