@@ -532,7 +532,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{r['name']:30s} {r['ops']:6d} {r['double']:9.0f} {r['float']:9.0f} "
                   f"{r['vm']:9.0f} {r['vm'] / r['double']:6.1f} {r['casadi_c']:8.0f} "
                   f"{r['ir_double']:7.0f} {r['ir_float']:7.0f} {m4f}")
-        print("ops: scalar operations of the emitted kernel (CSE + singularity indicators); VM: "
+        print("ops: CasADi instructions of the emitted kernel (CSE + singularity indicators); VM: "
               "the model's own Function on CasADi's virtual machine, f.map(N);\ncasadiC: "
               "CasADi's own C generator, same Function, no input/output checks; Ir: x86-64 "
               "instructions per call incl. checks and libm; stack: bytes, generated code only "
