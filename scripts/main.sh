@@ -4,7 +4,7 @@
 # run both closed-loop scenarios and write the report, build the FMUs (FMI 2/3, CS+ME) and
 # check the FMU co-simulation against the Python closed loop (out/report.html, out/figures/,
 # out/summary.md, out/valve-turn/, out/disturbance/).
-# Extra arguments go to both commands (e.g. --params FILE).
+# Extra arguments go to every uvms command below (e.g. --params FILE).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up everything the toolchain needs, idempotently:
-#   scripts/setup.sh          runtime: Python venv with the toolchain (main job)
+#   scripts/setup.sh          runtime: Python venv with the toolchain, gcc for the FMUs (main job)
 #   scripts/setup.sh --test   also the validation references (Pinocchio) and dev tools
 # Debian packages are installed with apt-get only when missing (run as root on Debian).
 set -euo pipefail
@@ -29,9 +29,11 @@ command -v "$PY" >/dev/null 2>&1 || apt_install python3
     echo "[setup] error: Python >= 3.11 required, found $("$PY" --version)" >&2; exit 1; }
 "$PY" -c 'import venv, ensurepip' 2>/dev/null || apt_install python3-venv python3-pip
 
+missing=()
+# The main job compiles the FMUs from generated_c/ (uvms fmu): a host C compiler and libc's
+# headers (libc6-dev comes with gcc).
+{ command -v gcc && command -v cc; } >/dev/null 2>&1 || missing+=(gcc)
 if [ "$MODE" = "--test" ]; then
-    missing=()
-    command -v gcc >/dev/null 2>&1 || missing+=(gcc)
     # Code generator tests (tests/test_codegen*.py): host clang, Cortex-M4F cross compiler
     # with newlib's libm, valgrind for the benchmark's instruction counts.
     command -v clang >/dev/null 2>&1 || missing+=(clang)
@@ -40,11 +42,11 @@ if [ "$MODE" = "--test" ]; then
         || missing+=(libnewlib-arm-none-eabi)
     command -v valgrind >/dev/null 2>&1 || missing+=(valgrind)
     command -v cmake >/dev/null 2>&1 || missing+=(cmake)
-    [ ${#missing[@]} -eq 0 ] || apt_install "${missing[@]}"
     EXTRAS="validation,dev"
 else
     EXTRAS=""
 fi
+[ ${#missing[@]} -eq 0 ] || apt_install "${missing[@]}"
 
 if [ ! -x .venv/bin/python ]; then
     log "creating .venv"

@@ -14,6 +14,7 @@ import pytest
 from codegen.fmu.build import DEFAULT_GENERATED
 from codegen.fmu.cli import add_fmu_parsers
 from modeling import build_model, load_params
+from modeling.params import DEFAULT_PARAMS_PATH
 from validation.closed_loop import ClosedLoop
 from validation.cosim import (
     FMI_CHOICES,
@@ -128,3 +129,39 @@ def test_uvms_fmu_command_builds_and_validates(fmus, out_dir, capsys):
     assert _uvms(["fmu", "--out", str(out_dir / "fmu")]) == 0
     text = capsys.readouterr().out
     assert text.count("fmpy validate_fmu: no problems") == 4
+
+
+def test_setup_errors_are_one_line_and_exit_2(tmp_path, capsys):
+    """A bad --out or --duration is a setup error (exit 2, one line, before any build or run),
+    not a failed check (exit 1)."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x\n")
+    capsys.readouterr()
+    assert _uvms(["fmu", "--out", str(a_file)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"uvms: error: cannot write to {a_file}") and err.count("\n") == 1
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "cosim").write_text("x\n")  # where the figure would go
+    assert _uvms(["cosim", "--scenario", "valve-turn", "--out", str(tmp_path / "run")]) == 2
+    assert "uvms: error: cannot write to" in capsys.readouterr().err
+    assert _uvms(["cosim", "--scenario", "valve-turn", "--out", str(tmp_path / "r2"),
+                  "--duration", "0.0001"]) == 2
+    assert "shorter than one controller period" in capsys.readouterr().err
+    for bad in ("-1", "nan", "inf", "0", "soon"):
+        with pytest.raises(SystemExit) as exc:
+            _uvms(["cosim", "--scenario", "valve-turn", "--duration", bad])
+        assert exc.value.code == 2
+        assert "--duration" in capsys.readouterr().err
+
+
+def test_stale_generated_code_is_a_setup_error(tmp_path, capsys):
+    """uvms fmu with parameters that generated_c/ was not generated from: exit 2 and the exact
+    command to run."""
+    params = tmp_path / "other.toml"
+    text = DEFAULT_PARAMS_PATH.read_text()
+    params.write_text(text.replace("rate_hz = 500.0", "rate_hz = 400.0", 1))
+    assert params.read_text() != text
+    capsys.readouterr()
+    assert _uvms(["fmu", "--params", str(params), "--out", str(tmp_path / "fmu")]) == 2
+    err = capsys.readouterr().err
+    assert f"run `uvms generate --params {params}` first" in err, err

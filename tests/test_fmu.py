@@ -201,3 +201,35 @@ def test_value_references_match_between_xml_and_c(fmus, model):
             by_vr = {v.valueReference: v.name for v in md.modelVariables}
             assert {vr: n for vr, n in enumerate(rows) if n != "time" or version == "3.0"} == \
                 by_vr
+
+
+def test_token_names_the_toolchain(model, monkeypatch, tmp_path):
+    """The instantiation token changes with anything that changes the build besides the
+    sources: the compiler flags, a template, the compiler (uvms cosim reuses FMUs whose token
+    matches, so a stale build must not match)."""
+    from codegen.fmu import build
+
+    substeps = plant_substeps(model, model.params.controller.rate_hz)
+
+    def tokens() -> dict[str, str]:
+        return {n: s.token("2.0") for n, s in specs_for(model, substeps).items()}
+
+    base = tokens()
+    assert base == tokens()  # deterministic
+    monkeypatch.setattr(build, "CFLAGS", (*build.CFLAGS, "-O0"))
+    flags = tokens()
+    monkeypatch.undo()
+    templates = tmp_path / "templates"
+    shutil.copytree(build.TEMPLATES, templates)
+    first = sorted(templates.iterdir())[0]
+    first.write_text(first.read_text() + "\n")
+    monkeypatch.setattr(build, "TEMPLATES", templates)
+    template = tokens()
+    monkeypatch.undo()
+    fake_cc = tmp_path / "cc"
+    fake_cc.write_text("#!/bin/sh\necho 'fake cc 1.0'\n")
+    fake_cc.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake_cc))
+    compiler = tokens()
+    for other in (flags, template, compiler):
+        assert all(other[n] != base[n] for n in base), (other, base)

@@ -456,6 +456,27 @@ def test_serialized_state_is_versioned_and_checked(make, version):
     for msg, (data, size) in cases.items():
         assert load(data, size) == ERROR, msg
         assert msg in d.log[-1], (msg, d.log[-1])
+    # A payload with a valid checksum but an invalid mode is refused, and deserialising it into
+    # an existing state leaves that state as it was. Header: magic 8, format 4, FMI 4, payload
+    # size 8, token 40, FNV-1a checksum 8; the payload starts with the mode.
+    head = 8 + 4 + 4 + 8 + 40 + 8
+    assert struct.unpack_from("<Q", blob, 16)[0] == len(blob) - head
+    bad = bytearray(blob)
+    bad[head:head + 4] = bytes(4)
+    h = 1469598103934665603
+    for byte in bad[head:]:
+        h = ((h ^ byte) * 1099511628211) % 2**64
+    bad[head - 8:head] = struct.pack("<Q", h)
+    existing = d.fmu.getFMUState()
+    before = bytes(d.fmu.serializeFMUState(existing))
+    buf = ctypes.create_string_buffer(bytes(bad), len(bad))
+    if version == "3.0":
+        buf = ctypes.cast(buf, ctypes.POINTER(ctypes.c_uint8))
+    target = ctypes.c_void_p(existing.value if hasattr(existing, "value") else existing)
+    assert d.raw(fn, buf, len(bad), ctypes.byref(target)) == ERROR
+    assert "invalid mode" in d.log[-1]
+    assert bytes(d.fmu.serializeFMUState(existing)) == before
+    d.fmu.freeFMUState(existing)
     # A state of another FMU (the controller) or of the other FMI version is refused.
     c = make("UVMSController", version)
     c.init()
@@ -571,6 +592,33 @@ def test_controller_directional_derivatives_match_fd_and_casadi(make, model, ver
     jac = np.asarray(J(z0[:13], z0[13:16], q_d, qd_d, z0[16:], p.controller.kp, p.controller.kd,
                        p.weights, 0.0))
     assert np.allclose(sens, jac @ seed, rtol=1e-10, atol=1e-9)
+
+
+@VERSIONS
+def test_directional_derivatives_in_initialization_mode_and_after_terminate(make, version):
+    """FMI allows GetDirectionalDerivative in Initialization Mode and in Terminated too: in
+    Initialization Mode it is taken at the current (not yet assembled) values; after
+    Terminate it equals the value before it (the state does not change)."""
+    d = make("UVMSPlant", version, "me")
+    if version == "2.0":
+        d.fmu.setupExperiment(startTime=0.0)
+        d.fmu.enterInitializationMode()
+    else:
+        d.fmu.enterInitializationMode(startTime=0.0)
+    ders = [v.variable.name for v in d.md.derivatives]
+    inputs = names_of(d, "tau.")
+    seed = np.linspace(-1.0, 1.0, len(inputs))
+    early = d.dd(ders, inputs, seed)
+    assert np.isfinite(early).all() and np.any(early != 0)
+    d.fmu.exitInitializationMode()
+    if version == "2.0":
+        d.fmu.newDiscreteStates()
+    else:
+        d.fmu.updateDiscreteStates()
+    d.fmu.enterContinuousTimeMode()
+    running = d.dd(ders, inputs, seed)
+    d.fmu.terminate()
+    assert np.array_equal(d.dd(ders, inputs, seed), running)
 
 
 @VERSIONS

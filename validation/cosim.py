@@ -21,9 +21,12 @@ by round-off (the generated C is the CSE-rebuilt expression graph, evaluated in 
 the projection's linear solve is our LU instead of LAPACK). Round-off enters at ~1e-16
 relative per operation; the closed loop is stable (its slowest sampled pole has spectral radius
 0.99994, validation.linear_analysis), so perturbations accumulate at most linearly over the
-15000 periods of a run: ~15000 x 1e-15 rad ~ 1e-11 rad. The tolerances leave a 100x margin above
-what we measure (~1e-12 rad) and are far below any physical effect (the valve error of the task
-is ~1e-3 rad; one changed friction parameter moves the trajectory by > 1e-6 rad).
+15000 periods of a run: ~15000 x 1e-15 rad ~ 1e-11 rad, the bound the tolerances are set 100x
+above. What we measure is less: exactly 0, because the generated double C reproduces CasADi's
+virtual machine bit for bit on this host (docs/codegen.md), so the bound only matters on a
+platform whose libm differs. The tolerances are far below any physical effect (the valve error
+of the task is ~1e-3 rad); a gain changed by 1e-4 relative fails the check
+(tests/test_cosim.py::test_the_comparison_detects_a_changed_gain).
 """
 
 from __future__ import annotations
@@ -506,27 +509,34 @@ def overlay_figure(model: UVMSModel, report: CosimReport, path: Path) -> Path:
 
 def cmd_cosim(args: object) -> int:
     """Handler of ``uvms cosim`` (codegen.fmu.cli registers it)."""
+    from codegen.fmu.build import FMUBuildError, prepare_output_dir
+    from codegen.fmu.cli import setup_error
     from modeling.model import build_model
     from modeling.params import load_params
 
     params = load_params(args.params)  # type: ignore[attr-defined]
-    model = build_model(params)
     out: Path = args.out  # type: ignore[attr-defined]
     versions = FMI_CHOICES if args.fmi == "both" else (args.fmi,)  # type: ignore[attr-defined]
+    duration = getattr(args, "duration", None)
+    period = 1.0 / params.controller.rate_hz
+    if duration is not None and duration < period:
+        return setup_error(f"--duration {duration:g} s is shorter than one controller period "
+                           f"({period:g} s)")
 
     def say(msg: str) -> None:
         print(f"uvms cosim: {msg}", file=sys.stderr, flush=True)
 
-    from codegen.fmu.build import FMUBuildError
-
+    d = out / "cosim"
     try:
+        for path in (out / "fmu", d):  # before the run, not after it
+            prepare_output_dir(path)
+        model = build_model(params)
         fmus = ensure_fmus(model, out / "fmu", versions, log=say)
     except FMUBuildError as exc:
-        print(f"uvms: error: {exc}", file=sys.stderr)
-        return 1
-    duration = getattr(args, "duration", None)
+        return setup_error(exc)
+    except OSError as exc:
+        return setup_error(f"cannot write {exc.filename or out}: {exc.strerror or exc}")
     report = run_cosim_scenario(model, args.scenario, fmus, duration, say)  # type: ignore[attr-defined]
-    d = out / "cosim"
     fig = overlay_figure(model, report, d / f"{report.scenario}.png")
     js = d / f"{report.scenario}.json"
     js.write_text(json.dumps(report.summary(), indent=2) + "\n")

@@ -1,7 +1,7 @@
 """FMUs from the generated C: UVMSPlant and UVMSController, FMI 2.0 and 3.0, CS and ME.
 
 * ``codegen.fmu.spec``: the variables of each FMU (one table renders modelDescription.xml and
-  the C configuration header, so value references cannot drift apart);
+  the C header variables.h, so value references cannot drift apart);
 * ``codegen.fmu.derivatives``: the CasADi Functions behind the directional derivatives;
 * ``codegen.fmu.build``: renders, compiles generated_c/ in place with the shared FMI layer
   (``c/``) and the per-model part (``models/<name>/model.c``), packages the .fmu;

@@ -90,6 +90,18 @@ def fmi_headers_dir() -> Path:
     return d
 
 
+def prepare_output_dir(out: Path) -> None:
+    """Create ``out`` (and parents) or raise FMUBuildError with a one-line reason; called before
+    anything is compiled so that a bad --out fails at once."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".uvms-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise FMUBuildError(f"cannot write to {out}: {exc.strerror or exc}") from None
+
+
 def compiler() -> str:
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
@@ -100,15 +112,17 @@ def compiler() -> str:
 def specs_for(model: UVMSModel, substeps: int, names: Iterable[str] = MODEL_NAMES,
               generated: Path = DEFAULT_GENERATED) -> dict[str, FMUSpec]:
     """The FMU specifications; each identity (hashed into the instantiation token) covers the
-    model, the variable table and every source file compiled into the binary, so a token names
-    one build exactly (``uvms cosim`` reuses FMUs whose token matches)."""
+    model, the variable table, every source file compiled into the binary and the toolchain
+    (this builder, its templates, CFLAGS, the compiler's version, the FMI headers), so a token
+    names one build exactly (``uvms cosim`` reuses FMUs whose token matches)."""
     makers: dict[str, Callable[[], FMUSpec]] = {
         "UVMSPlant": lambda: plant_spec(model, substeps),
         "UVMSController": lambda: controller_spec(model),
     }
     specs = {n: makers[n]() for n in names}
+    toolchain = _toolchain_identity()
     for spec in specs.values():
-        h = hashlib.sha256()
+        h = hashlib.sha256(toolchain)
         files = [*sorted(C_DIR.iterdir()), *sorted((MODELS_DIR / spec.name).iterdir()),
                  *(generated / rel for rel in _generated_files(spec.kernels))]
         for f in files:
@@ -117,6 +131,21 @@ def specs_for(model: UVMSModel, substeps: int, names: Iterable[str] = MODEL_NAME
                 h.update(f.read_bytes())
         spec.identity += "|" + h.hexdigest()
     return specs
+
+
+def _toolchain_identity() -> bytes:
+    """What else decides the binary and the XML: this builder and its templates, the compiler
+    flags, the compiler (its version line) and fmpy's FMI headers."""
+    h = hashlib.sha256(repr(CFLAGS).encode())
+    for f in [Path(__file__).resolve(), HERE / "spec.py", *sorted(TEMPLATES.iterdir()),
+              *sorted(fmi_headers_dir().glob("fmi*.h"))]:
+        if f.is_file():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    cc = compiler()
+    version = subprocess.run([cc, "--version"], capture_output=True, text=True).stdout
+    h.update(f"{cc}\n{version.splitlines()[0] if version else ''}".encode())
+    return h.digest()
 
 
 # --------------------------------------------------------------------------- generated_c
@@ -133,7 +162,8 @@ def check_generated(model: UVMSModel, generated: Path, kernels: Iterable[str]) -
         raise FMUBuildError(
             f"{generated} was generated from {manifest.get('params_file')} (sha256 "
             f"{str(manifest.get('params_sha256'))[:16]}), not from {model.params.source} "
-            f"(sha256 {model.params.digest[:16]}): run `uvms generate --params FILE` first")
+            f"(sha256 {model.params.digest[:16]}): run `uvms generate --params "
+            f"{model.params.source}` first")
     funcs = manifest.get("functions", {})
     missing = [k for k in kernels if k not in funcs]
     if missing:
@@ -358,4 +388,4 @@ def dependencies_of(spec: FMUSpec, vr: int) -> tuple[int, ...] | None:
 
 
 __all__ = ["DEFAULT_GENERATED", "BuiltFMU", "FMUBuildError", "build_fmus",
-           "check_generated", "fmi_headers_dir", "render", "specs_for"]
+           "check_generated", "fmi_headers_dir", "prepare_output_dir", "render", "specs_for"]

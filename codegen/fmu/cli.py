@@ -47,17 +47,36 @@ def add_fmu_parsers(subparsers: argparse._SubParsersAction) -> None:
         description="Run every case of a scenario through UVMSController + UVMSPlant "
                     "(fmpy-driven master at the controller rate) and through the Python "
                     "reference (validation.closed_loop), print the maximum differences, write "
-                    "an overlay figure and exit 1 beyond the tolerance. The FMUs are taken from "
-                    "DIR/fmu when they match the model, else built there.")
+                    "an overlay figure and exit 1 beyond the tolerance (2 for a setup error). "
+                    "The FMUs are taken from DIR/fmu when they match the model, else built "
+                    "there.")
     p.add_argument("--scenario", required=True, choices=SCENARIO_NAMES)
     _params_arg(p)
     p.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
                    help="output directory (default: out/); writes DIR/cosim/SCENARIO.png and "
                         ".json, FMUs in DIR/fmu/")
     _fmi_arg(p)
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="shorten every case to S seconds (default: the task duration)")
+    p.add_argument("--duration", type=duration_arg, default=None, metavar="S",
+                   help="shorten every case to S seconds, at least one controller period "
+                        "(default: the task duration)")
     p.set_defaults(func=_cmd_cosim)
+
+
+def setup_error(exc: object) -> int:
+    """A build or setup problem (not a failed check): one line on stderr, exit status 2."""
+    print(f"uvms: error: {exc}", file=sys.stderr)
+    return 2
+
+
+def duration_arg(text: str) -> float:
+    """--duration: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite duration > 0 s, got {text}")
+    return value
 
 
 def _log(msg: str) -> None:
@@ -70,18 +89,20 @@ def cmd_fmu(args: argparse.Namespace) -> int:
     from modeling.model import build_model
     from modeling.plant import plant_substeps
 
-    from .build import FMUBuildError, build_fmus
+    from .build import FMUBuildError, build_fmus, prepare_output_dir
 
     t0 = time.perf_counter()
     params = load_params(args.params)
-    model = build_model(params)
-    substeps = plant_substeps(model, params.controller.rate_hz)
-    versions = FMI_VERSIONS if args.fmi == "both" else (args.fmi,)
     try:
+        prepare_output_dir(args.out)
+        model = build_model(params)
+        substeps = plant_substeps(model, params.controller.rate_hz)
+        versions = FMI_VERSIONS if args.fmi == "both" else (args.fmi,)
         built = build_fmus(model, args.out, substeps, versions=versions, log=_log)
     except FMUBuildError as exc:
-        print(f"uvms: error: {exc}", file=sys.stderr)
-        return 1
+        return setup_error(exc)
+    except OSError as exc:
+        return setup_error(f"cannot write {exc.filename or args.out}: {exc.strerror or exc}")
     bad = 0
     print(f"FMUs from {params.source} ({substeps} RK4 substeps per "
           f"{1e3 / params.controller.rate_hz:g} ms period in co-simulation)")

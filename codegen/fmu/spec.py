@@ -1,7 +1,7 @@
 """The variables of UVMSPlant and UVMSController: one table per FMU.
 
-The same ``FMUSpec`` renders modelDescription.xml (FMI 2.0 and 3.0) and the C configuration
-header ``config.h`` (value references, variable kinds, start values, ranges), so the XML and the
+The same ``FMUSpec`` renders modelDescription.xml (FMI 2.0 and 3.0) and the C header
+``variables.h`` (value references, variable kinds, start values, ranges), so the XML and the
 binary cannot disagree. Value references are unique across types (FMI 3 requires it) and
 grouped in blocks (``q``, ``tau``, ...) that the C code addresses as ``VR_<BLOCK> + i``.
 
@@ -277,8 +277,9 @@ def plant_spec(model: UVMSModel, substeps: int) -> FMUSpec:
                         "parameter file; raise it with a stiffer valve friction)")
     b.block("period", ["period"], type="Float64", causality="parameter", variability="fixed",
             initial="exact", start=period, unit="s", min=0.0, positive=True,
-            description="co-simulation period: a step of h runs substeps * h / period RK4 "
-                        "steps (at least substeps), then projects onto g = 0")
+            description="co-simulation period: a step of h runs ceil(substeps * h / period) "
+                        "RK4 steps (internal step <= period / substeps), then projects onto "
+                        "g = 0")
     b.block("projection_tolerance", ["projection_tolerance"], type="Float64",
             causality="parameter", variability="tunable", initial="exact",
             start=DEFAULT_PROJECTION_TOLERANCE, min=0.0, positive=True,

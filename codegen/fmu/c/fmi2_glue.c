@@ -254,7 +254,8 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp,
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
 {
-    INSTANCE("fmi2GetDirectionalDerivative", MODE_STEP | MODE_EVENT | MODE_CONT);
+    INSTANCE("fmi2GetDirectionalDerivative",
+             MODE_INIT | MODE_STEP | MODE_EVENT | MODE_CONT | MODE_TERMINATED);
 #if !FMU_ME_DIRECTIONAL
     if (c->iface == FMU_ME)
         return (fmi2Status)fmu_error(c, "fmi2GetDirectionalDerivative: not provided for Model "

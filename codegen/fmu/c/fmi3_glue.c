@@ -420,7 +420,8 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,
                                         const fmi3Float64 seed[], size_t nSeed,
                                         fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    INSTANCE("fmi3GetDirectionalDerivative", MODE_STEP | MODE_EVENT | MODE_CONT);
+    INSTANCE("fmi3GetDirectionalDerivative",
+             MODE_INIT | MODE_STEP | MODE_EVENT | MODE_CONT | MODE_TERMINATED);
 #if !FMU_ME_DIRECTIONAL
     if (c->iface == FMU_ME)
         return (fmi3Status)fmu_error(c, "fmi3GetDirectionalDerivative: not provided for Model "

@@ -7,6 +7,7 @@
 
 #include <math.h>
 #include <stdarg.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -648,6 +649,7 @@ FMUStatus fmu_deserialize(FMUInstance *c, const char *fn, const unsigned char *b
     char token[SERIAL_TOKEN_BYTES + 1];
     const unsigned char *p = buf;
     FMUSnapshot *s;
+    unsigned mode;
     if (!buf || !state) return fmu_error(c, "%s: NULL argument", fn);
     if (size < SERIAL_HEADER_BYTES)
         return fmu_error(c, "%s: %u bytes are too few for a serialized state of %s", fn,
@@ -681,6 +683,10 @@ FMUStatus fmu_deserialize(FMUInstance *c, const char *fn, const unsigned char *b
     p += 8;
     if (fnv1a(p, sizeof(FMUData)) != sum)
         return fmu_error(c, "%s: checksum mismatch: the serialized state is corrupted", fn);
+    /* Every check before the copy: a rejected call leaves an existing state untouched. */
+    memcpy(&mode, p + offsetof(FMUData, mode), sizeof mode);
+    if (mode & ~MODE_ANY || mode == 0)
+        return fmu_error(c, "%s: serialized state has an invalid mode", fn);
     if (*state) {
         s = as_snapshot(c, fn, *state);
         if (!s) return FMU_ERROR;
@@ -690,10 +696,6 @@ FMUStatus fmu_deserialize(FMUInstance *c, const char *fn, const unsigned char *b
         s->magic = SNAPSHOT_MAGIC;
     }
     memcpy(&s->d, p, sizeof(FMUData));
-    if (s->d.mode & ~MODE_ANY || s->d.mode == 0) {
-        if (!*state) free(s);
-        return fmu_error(c, "%s: serialized state has an invalid mode", fn);
-    }
     *state = s;
     return FMU_OK;
 }
