@@ -67,6 +67,36 @@ def start_configuration(model: UVMSModel) -> np.ndarray:
     return q
 
 
+# How far the closed start configuration may lie from the posture the parameter file states
+# (rounding of a stated valve centre or vehicle position); beyond, the file is inconsistent and
+# the solver has found some other configuration (e.g. at pitch 90 deg, where roll and yaw are
+# not defined, Gauss-Newton wanders off by thousands of degrees).
+POSTURE_ANGLE_TOL = np.radians(1.0)
+POSTURE_POSITION_TOL = 0.01  # m
+
+
+def _posture_deviation(model: UVMSModel, q0: np.ndarray) -> str:
+    """Coordinates of ``q0`` that differ from the stated start posture by more than the
+    tolerances, as text ('' when none)."""
+    from .summary import joint_names
+
+    lay = model.layout
+    names = joint_names(model)
+    d = q0 - model.scene.start_q_all
+    out = []
+    for i in range(lay.n_all):
+        if i == lay.i_v:
+            continue
+        if i < 3:
+            if abs(d[i]) > POSTURE_POSITION_TOL:
+                out.append(f"{names[i]} by {d[i] * 100:.3g} cm")
+        else:
+            a = (d[i] + np.pi) % (2 * np.pi) - np.pi
+            if abs(a) > POSTURE_ANGLE_TOL:
+                out.append(f"{names[i]} by {np.degrees(d[i]):.4g} deg")
+    return ", ".join(out)
+
+
 def min_velocity_direction(model: UVMSModel, q_all: np.ndarray) -> np.ndarray:
     """dq_u/dq_v of the minimum ||q_r_dot|| solution (DESIGN.md 2.5):
     (Gamma^T Gamma)^-1 J_f^T (J_f (Gamma^T Gamma)^-1 J_f^T)^-1."""
@@ -123,6 +153,12 @@ def check_geometry(model: UVMSModel) -> TaskPath:
     if res > 1e-9:
         raise ParameterError([f"start_posture: loop does not close at the start posture "
                               f"(max |g| = {res:.3g})"], src)
+    moved = _posture_deviation(model, q0)
+    if moved:
+        raise ParameterError([f"start_posture: the loop does not close at the stated start "
+                              f"posture; the nearest closed configuration moves {moved} "
+                              f"(allowed: {np.degrees(POSTURE_ANGLE_TOL):g} deg, "
+                              f"{POSTURE_POSITION_TOL * 100:g} cm)"], src)
     limit = model.params.task.max_G_v_condition
     c0 = float(np.linalg.cond(model.eval("G_v", q0)))
     if not np.isfinite(c0) or c0 > limit:

@@ -123,6 +123,17 @@ def vector(n: int, *, positive: bool = False, nonneg: bool = False, unit: bool =
     return check
 
 
+def per_joint(*, positive: bool = False) -> FieldSpec:
+    """A non-empty list of numbers whose length is checked against an arm later (one value per
+    joint, e.g. the gains of the working arm's joints)."""
+    def check(path: str, v: Any, problems: list[str]) -> np.ndarray | None:
+        if not isinstance(v, list) or not v:
+            problems.append(f"{path}: expected a list of numbers, one per joint")
+            return None
+        return vector(len(v), positive=positive)(path, v, problems)
+    return check
+
+
 def inertia_matrix() -> FieldSpec:
     def check(path: str, v: Any, problems: list[str]) -> np.ndarray | None:
         if (not isinstance(v, list) or len(v) != 3
@@ -258,8 +269,8 @@ SCHEMA: dict[str, Any] = {
         "joint_weight": number(positive=True),
     },
     "controller": {
-        "kp": vector(3, positive=True),
-        "kd": vector(3, positive=True),
+        "kp": per_joint(positive=True),
+        "kd": per_joint(positive=True),
         "rate_hz": number(positive=True),
     },
     "disturbance": {"force": number(nonneg=True), "direction_deg": number(lo=-360.0, hi=360.0)},
@@ -458,17 +469,23 @@ def _cross_checks(v: dict[str, Any], problems: list[str]) -> None:
             problems.append(f"start_posture.{key}: has {len(start[key])} angles but "
                             f"arms.{arm_name} has {n} joints")
     ta = v["task"]
-    if ta["valve_turn_deg"] and ta["peak_speed"] and ta["ramp_time"]:
+    if ta["valve_turn_deg"] == 0.0:
+        problems.append("task.valve_turn_deg: must not be zero (the task turns the valve; the "
+                        "sign gives the direction)")
+    elif (ta["valve_turn_deg"] is not None and ta["peak_speed"] is not None
+          and ta["ramp_time"] is not None):
         reach = ta["peak_speed"] * ta["ramp_time"]
         if reach > abs(math.radians(ta["valve_turn_deg"])):
             problems.append(f"task.ramp_time: at peak_speed the two ramps alone turn the valve "
                             f"{math.degrees(reach):.1f} deg, more than valve_turn_deg "
                             f"{ta['valve_turn_deg']:g}; shorten the ramps")
     nw = len(arms["working"]["joints"])
-    if nw != len(v["controller"]["kp"]):
-        # Gains act on the independent (working) joints, one per joint.
-        problems.append(f"controller.kp: gains are given for {len(v['controller']['kp'])} "
-                        f"independent joints but arms.working has {nw}")
+    for key in ("kp", "kd"):
+        gains = v["controller"][key]
+        if gains is not None and len(gains) != nw:
+            # Gains act on the independent (working) joints, one per joint.
+            problems.append(f"controller.{key}: gains are given for {len(gains)} independent "
+                            f"joints but arms.working has {nw}")
 
 
 def _canonical(obj: Any) -> Any:

@@ -139,11 +139,11 @@ def test_setup_errors_are_one_line_and_exit_2(tmp_path, capsys):
     capsys.readouterr()
     assert _uvms(["fmu", "--out", str(a_file)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"uvms: error: cannot write to {a_file}") and err.count("\n") == 1
+    assert err == f"uvms: error: {a_file} exists and is not a directory\n"
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "cosim").write_text("x\n")  # where the figure would go
     assert _uvms(["cosim", "--scenario", "valve-turn", "--out", str(tmp_path / "run")]) == 2
-    assert "uvms: error: cannot write to" in capsys.readouterr().err
+    assert "cosim exists and is not a directory" in capsys.readouterr().err
     assert _uvms(["cosim", "--scenario", "valve-turn", "--out", str(tmp_path / "r2"),
                   "--duration", "0.0001"]) == 2
     assert "shorter than one controller period" in capsys.readouterr().err

@@ -78,6 +78,15 @@ MALFORMED = [
     ("clamping-joint-count", _sub(r'\[\[arms.clamping.joints\]\]\nname = "C3"(.|\n)*\Z', ""),
      "arms.clamping.joints", "exactly 3"),
     ("not-toml", _sub(r"^mass = 30.0", "mass = = 30"), "", "not valid TOML"),
+    # At pitch 90 deg roll and yaw are undefined: the closure solver used to wander off by
+    # thousands of degrees to some other closed configuration, and the file was accepted.
+    ("pitch-90", _sub(r"^vehicle_rpy_deg = \[0.0, 0.0, 0.0\]",
+                      "vehicle_rpy_deg = [0.0, 90.0, 0.0]"),
+     "start_posture", "does not close at the stated start posture"),
+    ("valve-turn-zero", _sub(r"^valve_turn_deg = 90.0", "valve_turn_deg = 0.0"),
+     "task.valve_turn_deg", "must not be zero"),
+    ("gain-count", _sub(r"^kd = \[20.0, 20.0, 20.0\]", "kd = [20.0, 20.0]"), "controller.kd",
+     "gains are given for 2 independent joints but arms.working has 3"),
 ]
 
 

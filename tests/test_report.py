@@ -148,6 +148,18 @@ def test_from_a_missing_directory_is_a_clear_error(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+def test_output_directory_that_is_a_file_fails_before_any_work(tmp_path, capsys):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x\n")
+    capsys.readouterr()
+    assert _run(["report", "--out", str(a_file)]) == 2
+    assert capsys.readouterr().err == f"uvms: error: {a_file} exists and is not a directory\n"
+    from uvms.cli import main
+
+    assert main(["simulate", "--scenario", "valve-turn", "--out", str(a_file)]) == 2
+    assert capsys.readouterr().err == f"uvms: error: {a_file} exists and is not a directory\n"
+
+
 def test_incomplete_or_foreign_results_are_clear_errors(sim_dir, tmp_path, model, capsys):
     d = tmp_path / "partial"
     shutil.copytree(sim_dir, d)

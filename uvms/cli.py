@@ -33,9 +33,20 @@ def _cmd_model(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from modeling.model import build_model
     from validation.closed_loop import stderr_progress
-    from validation.scenarios import run_scenario, write_scenario
+    from validation.scenarios import (
+        OutputDirError,
+        prepare_output_dir,
+        run_scenario,
+        write_scenario,
+    )
 
     params = load_params(args.params)
+    try:
+        for d in (args.out, args.out / args.scenario):  # before the run, not after it
+            prepare_output_dir(d)
+    except OutputDirError as exc:
+        print(f"uvms: error: {exc}", file=sys.stderr)
+        return 2
     model = build_model(params)
     print(f"simulating scenario {args.scenario} ({params.task.duration:g} s per case at "
           f"{params.controller.rate_hz:g} Hz)", file=sys.stderr, flush=True)
@@ -88,6 +99,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ParameterError as exc:
         for problem in exc.problems:
             print(f"uvms: error: {exc.source}: {problem}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file system problem the command did not foresee: one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"uvms: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
 
 

@@ -856,15 +856,19 @@ def build_report(model: UVMSModel, out_dir: Path, from_dir: Path | None = None,
 def _cmd_report(args: argparse.Namespace) -> int:
     from modeling.model import build_model
 
+    from .scenarios import OutputDirError, prepare_output_dir
+
     try:
         if args.from_dir is not None and not args.from_dir.is_dir():
             raise ReportError(f"--from {args.from_dir}: no such directory (write it first with "
                               f"`uvms simulate --scenario NAME --out {args.from_dir}` for "
                               f"{' and '.join(SCENARIO_NAMES)})")
         params = load_params(args.params)
+        for d in (args.out, args.out / "figures"):  # before the simulations, not after them
+            prepare_output_dir(d)
         model = build_model(params)
         out = build_report(model, args.out, from_dir=args.from_dir)
-    except ReportError as exc:
+    except (ReportError, OutputDirError) as exc:
         print(f"uvms: error: {exc}", file=sys.stderr)
         return 2
     print(out.text)

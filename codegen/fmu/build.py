@@ -93,6 +93,8 @@ def fmi_headers_dir() -> Path:
 def prepare_output_dir(out: Path) -> None:
     """Create ``out`` (and parents) or raise FMUBuildError with a one-line reason; called before
     anything is compiled so that a bad --out fails at once."""
+    if out.exists() and not out.is_dir():
+        raise FMUBuildError(f"{out} exists and is not a directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".uvms-write-test"
