@@ -508,7 +508,9 @@ def parse_params(raw: dict[str, Any], source: str = "<dict>") -> UVMSParams:
         _cross_checks(v, problems)
     if problems:
         raise ParameterError(problems, source)
-    digest = hashlib.sha256(json.dumps(_canonical(raw), sort_keys=True,
+    # Of the validated values, not of the raw TOML: 30 and 30.0, or an axis [0, 0, 2] and
+    # [0, 0, 1], give the same model and so the same hash.
+    digest = hashlib.sha256(json.dumps(_canonical(v), sort_keys=True,
                                        separators=(",", ":")).encode()).hexdigest()
     ve, va, st, ta, ac, co, di = (v[k] for k in ("vehicle", "valve", "start_posture", "task",
                                                   "actuators", "controller", "disturbance"))

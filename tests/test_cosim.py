@@ -25,7 +25,7 @@ from validation.cosim import (
     run_cosim,
     run_cosim_scenario,
 )
-from validation.report import cosim_section_html
+from validation.report import PARAMS_META, cosim_section_html
 from validation.scenarios import scenario_cases
 
 GENERATED = DEFAULT_GENERATED
@@ -104,8 +104,11 @@ def _uvms(argv: list[str]) -> int:
 
 def test_uvms_cosim_command(model, fmus, out_dir, capsys):
     # A report written before the check (as the main job does): cosim fills its section 5.
-    head, tail = "<html><body><h1>earlier report</h1>\n", "</body></html>\n"
-    (out_dir / "report.html").write_text(head + cosim_section_html(out_dir) + tail)
+    head = (f'<html><head><meta name="{PARAMS_META}" content="{model.params.digest}"></head>'
+            "<body><h1>earlier report</h1>\n")
+    tail = "</body></html>\n"
+    (out_dir / "report.html").write_text(head + cosim_section_html(out_dir, model.params.digest)
+                                         + tail)
     assert "Not run for this output directory" in (out_dir / "report.html").read_text()
     assert _uvms(["cosim", "--scenario", "valve-turn", "--duration", "0.5", "--out",
                   str(out_dir)]) == 0
@@ -123,6 +126,10 @@ def test_uvms_cosim_command(model, fmus, out_dir, capsys):
     assert section.count("<tr><td>cooperative</td>") == len(FMI_CHOICES)
     assert section.count("<tr><td>non-cooperative</td>") == len(FMI_CHOICES)
     assert "<td>ok</td>" in section and "<td>FAIL</td>" not in section
+    assert summary["params_sha256"] == model.params.digest
+    # A report of other parameters does not show these results as its own.
+    other = cosim_section_html(out_dir, "0" * 64)
+    assert "valve-turn: passed" not in other and "made with other parameters" in other
 
 
 def test_uvms_fmu_command_builds_and_validates(fmus, out_dir, capsys):

@@ -177,3 +177,12 @@ def test_digest_changes_with_any_value(tmp_path):
                                           "link_length = 0.351")(DEFAULT_TEXT)))
     assert a.digest != b.digest
     assert load_params().digest == a.digest
+
+
+def test_digest_is_of_the_validated_values(tmp_path):
+    """The same model written differently (an integer for a float, a comment, a scaled axis)
+    has the same hash, so results and generated code made from either are interchangeable."""
+    text = _sub(r"^mass = 30.0", "mass = 30  # kg, written as an integer")(DEFAULT_TEXT)
+    text = _sub(r'^axis = \[0.0, 1.0, 0.0\]', "axis = [0.0, 2.5, 0.0]")(text)
+    assert text != DEFAULT_TEXT
+    assert load_params(_write(tmp_path, text)).digest == load_params().digest

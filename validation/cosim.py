@@ -375,6 +375,7 @@ def compare(model: UVMSModel, ref: ClosedLoopResult, fmu: CosimResult,
 class CosimReport:
     scenario: str
     comparisons: list[CaseComparison]
+    params_sha256: str = ""  # of the model both sides ran (the report shows only its own)
     references: dict[str, ClosedLoopResult] = field(default_factory=dict)
     cosims: dict[tuple[str, str], CosimResult] = field(default_factory=dict)
 
@@ -397,7 +398,8 @@ class CosimReport:
         return "\n".join(lines)
 
     def summary(self) -> dict[str, object]:
-        return {"scenario": self.scenario, "passed": self.passed, "tolerances": TOLERANCES,
+        return {"scenario": self.scenario, "params_sha256": self.params_sha256,
+                "passed": self.passed, "tolerances": TOLERANCES,
                 "cases": [c.as_dict() for c in self.comparisons]}
 
 
@@ -437,7 +439,7 @@ def run_cosim_scenario(model: UVMSModel, scenario: str, fmus: dict[str, dict[str
                        duration: float | None = None,
                        progress: Callable[[str], None] | None = None) -> CosimReport:
     loop = ClosedLoop(model)
-    report = CosimReport(scenario, [])
+    report = CosimReport(scenario, [], params_sha256=model.params.digest)
     for case in scenario_cases(model, scenario):
         if duration is not None:
             case = dataclasses.replace(case, duration=duration)

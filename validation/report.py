@@ -20,6 +20,7 @@ import csv
 import dataclasses
 import html
 import json
+import re
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -685,12 +686,17 @@ COSIM_END = "<!-- uvms cosim: end -->"
 COSIM_KEYS = ("q_all", "q_u_dot", "tau_r", "residual", "valve")
 
 
-def cosim_section_html(out_dir: Path) -> str:
+PARAMS_META = "uvms-params-sha256"
+
+
+def cosim_section_html(out_dir: Path, params_sha256: str) -> str:
     """Section 5 of report.html: what `uvms cosim --out out_dir` left in out_dir/cosim/ (one
     <scenario>.json summary + <scenario>.png overlay per scenario), between markers so that
-    `uvms cosim` can replace it in a report written earlier (``refresh_cosim_section``)."""
+    `uvms cosim` can replace it in a report written earlier (``refresh_cosim_section``). Only
+    results of the report's own parameters (``params_sha256``) are shown; others are named
+    as such."""
     d = out_dir / "cosim"
-    runs = []
+    runs, foreign = [], []
     for js in sorted(d.glob("*.json")) if d.is_dir() else []:
         try:
             summary = json.loads(js.read_text())
@@ -698,8 +704,17 @@ def cosim_section_html(out_dir: Path) -> str:
             tol = summary["tolerances"]
         except (ValueError, KeyError, TypeError):
             continue  # not a co-simulation summary
+        if summary.get("params_sha256") != params_sha256:
+            foreign.append((js.stem, str(summary.get("params_sha256") or "none")))
+            continue
         runs.append((js.stem, summary, cases, tol))
     parts = [COSIM_BEGIN, "\n<h2>5. FMU co-simulation check</h2>\n"]
+    for scenario, digest in foreign:
+        parts.append(f'<p class="note">{html.escape(scenario)}: the results in cosim/ were made '
+                     f"with other parameters (hash <code>{html.escape(digest[:16])}</code>), "
+                     "not shown; run <code>uvms cosim --scenario "
+                     f"{html.escape(scenario)} --params FILE --out DIR</code> with this "
+                     "report's parameter file.</p>\n")
     if not runs:
         parts.append('<p class="note">Not run for this output directory: <code>uvms cosim '
                      "--scenario valve-turn|disturbance --out DIR</code> runs UVMSController + "
@@ -734,9 +749,11 @@ def refresh_cosim_section(out_dir: Path) -> Path | None:
         return None
     text = path.read_text()
     i, j = text.find(COSIM_BEGIN), text.find(COSIM_END)
-    if i < 0 or j < i:
+    m = re.search(rf'<meta name="{PARAMS_META}" content="([0-9a-f]+)">', text)
+    if i < 0 or j < i or m is None:
         return None
-    path.write_text(text[:i] + cosim_section_html(out_dir) + text[j + len(COSIM_END) + 1:])
+    path.write_text(text[:i] + cosim_section_html(out_dir, m.group(1))
+                    + text[j + len(COSIM_END) + 1:])
     return path
 
 
@@ -746,6 +763,7 @@ def render_html(model: UVMSModel, data: dict[str, ScenarioData], a: LinearAnalys
     p = model.params
     parts = [
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
+        f'<meta name="{PARAMS_META}" content="{p.digest}">\n'
         "<title>UVMS cooperative valve turning: report</title>\n"
         f"<style>\n{CSS}\n</style>\n</head>\n<body>\n",
         "<h1>Cooperative dual-arm UVMS: valve-turning experiments</h1>\n",
@@ -779,7 +797,7 @@ def render_html(model: UVMSModel, data: dict[str, ScenarioData], a: LinearAnalys
         _figure_html("task_eigenvalues", figures["task_eigenvalues"], out_dir),
         _figure_html("kd_margin", figures["kd_margin"], out_dir),
         *(t.html() for t in tables["margins"]),
-        cosim_section_html(out_dir),
+        cosim_section_html(out_dir, p.digest),
         "</body>\n</html>\n",
     ]
     path = out_dir / "report.html"
