@@ -16,6 +16,7 @@ from scipy.integrate import solve_ivp
 
 from .assembly import assemble, task_path
 from .model import UVMSModel, check_valve_friction, nominal_friction
+from .params import ParameterError
 
 TorqueLaw = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
@@ -24,6 +25,8 @@ MIN_PLANT_SUBSTEPS = 2  # RK4 substeps per controller period (tests check agains
 # -lambda_stick must satisfy lambda_stick * h <= 2.0 (classical RK4 is stable to 2.79 on the
 # real axis) or the plant integrator, not the physics, sets the result.
 STIFF_STEP_LIMIT = 2.0
+# The default valve needs 2; 200 would already unroll 800 dynamics evaluations per period.
+MAX_PLANT_SUBSTEPS = 200
 
 
 @dataclass(frozen=True)
@@ -138,6 +141,14 @@ def stick_pole_estimate(model: UVMSModel) -> float:
 
 
 def plant_substeps(model: UVMSModel, rate_hz: float) -> int:
-    """Substeps per controller period that keep the RK4 plant inside its stability region."""
-    need = stick_pole_estimate(model) / rate_hz / STIFF_STEP_LIMIT
-    return max(MIN_PLANT_SUBSTEPS, int(np.ceil(need)))
+    """Substeps per controller period that keep the RK4 plant inside its stability region.
+    More than MAX_PLANT_SUBSTEPS is a ParameterError: the symbolic plant step unrolls every
+    substep, and such a stiff valve or slow controller is not a plausible setup."""
+    need = int(np.ceil(stick_pole_estimate(model) / rate_hz / STIFF_STEP_LIMIT))
+    if need > MAX_PLANT_SUBSTEPS:
+        raise ParameterError([
+            f"valve.friction_smoothing_speed: the sticking valve (pole "
+            f"{stick_pole_estimate(model):.3g} 1/s) needs {need} RK4 substeps per "
+            f"{1e3 / rate_hz:g} ms controller period, more than {MAX_PLANT_SUBSTEPS}; raise "
+            f"friction_smoothing_speed or controller.rate_hz"], model.params.source)
+    return max(MIN_PLANT_SUBSTEPS, need)

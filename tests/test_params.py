@@ -186,3 +186,21 @@ def test_digest_is_of_the_validated_values(tmp_path):
     text = _sub(r'^axis = \[0.0, 1.0, 0.0\]', "axis = [0.0, 2.5, 0.0]")(text)
     assert text != DEFAULT_TEXT
     assert load_params(_write(tmp_path, text)).digest == load_params().digest
+
+
+def test_implausibly_stiff_valve_is_a_clear_error(tmp_path):
+    """A nearly discontinuous valve friction would need millions of RK4 substeps per period
+    (the simulation would never finish): plant_substeps says so instead."""
+    from modeling.plant import MAX_PLANT_SUBSTEPS, plant_substeps
+
+    model = build_model(load_params())
+    assert plant_substeps(model, model.params.controller.rate_hz) == 2
+    text = _sub(r"^friction_smoothing_speed = [0-9.e-]+",
+                "friction_smoothing_speed = 1e-9")(DEFAULT_TEXT)
+    assert text != DEFAULT_TEXT
+    stiff = build_model(load_params(_write(tmp_path, text)))
+    with pytest.raises(ParameterError) as info:
+        plant_substeps(stiff, stiff.params.controller.rate_hz)
+    (problem,) = info.value.problems
+    assert problem.startswith("valve.friction_smoothing_speed:")
+    assert f"more than {MAX_PLANT_SUBSTEPS}" in problem
