@@ -10,7 +10,9 @@
 * ``cooperative_controller(...)``: PD on the independent joints, distribution, disturbance
   compensation (eq. 14-20, 24-25) in the three modes below.
 
-Gains, weights and mode are runtime inputs; the physical model is baked in.
+Gains, weights and mode are runtime inputs; the physical model is baked in. The Functions do
+not check them: a mode other than 0, 1, 2 acts as cooperative here, while the generated C
+rejects it (UVMS_ERR_INVALID_INPUT), as it rejects weights <= 0.
 """
 
 from __future__ import annotations

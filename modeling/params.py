@@ -448,12 +448,21 @@ def _arm(name: str, d: dict[str, Any]) -> Arm:
                tool_rpy=_deg(d["tool_rpy_deg"]), joints=joints)
 
 
+# Names of the other coordinates and efforts in results and generated code (q_x, tau_X, ...):
+# a joint of the same name would give two columns of one name.
+RESERVED_NAMES = frozenset({"x", "y", "z", "phi", "theta", "psi", "k", "m", "n", "valve"})
+
+
 def _cross_checks(v: dict[str, Any], problems: list[str]) -> None:
     """Checks that involve more than one field."""
     arms = v["arms"]
     names: dict[str, str] = {}
     for arm_name in ("working", "clamping"):
         for i, j in enumerate(arms[arm_name]["joints"]):
+            if j["name"] is not None and j["name"].lower() in RESERVED_NAMES:
+                problems.append(f"arms.{arm_name}.joints[{i}].name: {j['name']!r} is taken by a "
+                                f"vehicle coordinate, force or the valve (reserved, in any case: "
+                                f"{' '.join(sorted(RESERVED_NAMES))})")
             if j["name"] in names:
                 problems.append(f"arms.{arm_name}.joints[{i}].name: duplicate joint name "
                                 f"{j['name']!r} (also in {names[j['name']]})")

@@ -85,6 +85,8 @@ MALFORMED = [
      "start_posture", "does not close at the stated start posture"),
     ("valve-turn-zero", _sub(r"^valve_turn_deg = 90.0", "valve_turn_deg = 0.0"),
      "task.valve_turn_deg", "must not be zero"),
+    ("reserved-joint-name", _sub(r'^name = "W2"', 'name = "X"'),
+     "arms.working.joints[1].name", "reserved"),
     ("gain-count", _sub(r"^kd = \[20.0, 20.0, 20.0\]", "kd = [20.0, 20.0]"), "controller.kd",
      "gains are given for 2 independent joints but arms.working has 3"),
 ]

@@ -47,7 +47,7 @@ import numpy as np
 from modeling.assembly import assemble, task_path
 from modeling.controller import MODES, build_controller_functions
 from modeling.model import UVMSModel, nominal_friction
-from modeling.plant import MIN_PLANT_SUBSTEPS, plant_step_function
+from modeling.plant import plant_step_function, plant_substeps
 
 from .scenarios import actuator_names
 
@@ -385,13 +385,14 @@ def kd_sweep(lin: ClosedLoopLinearisation, q_points: np.ndarray, friction: str,
 def perturbation_check(lin: ClosedLoopLinearisation, q_star: np.ndarray, friction: str,
                        perturbation: float, duration: float = 1.0,
                        kp: np.ndarray | None = None, kd: np.ndarray | None = None,
-                       mode: str = "cooperative", substeps: int = MIN_PLANT_SUBSTEPS
+                       mode: str = "cooperative", substeps: int | None = None
                        ) -> CrossCheck:
     """Release the closed loop from q_u = q_u* + perturbation (q_u_dot = 0) with the desired
     motion at rest at q*, and run it like ``validation.closed_loop``: the controller at the
     controller rate with zero-order hold, RK4 substeps of the nonlinear constrained plant, and
-    projection onto g = 0 every period. The same start is propagated with the discrete
-    linear closed loop."""
+    projection onto g = 0 every period (``substeps`` None: as many as validation.closed_loop
+    uses, ``plant_substeps``). The same start is propagated with the discrete linear closed
+    loop."""
     model = lin.model
     p, lay = model.params, model.layout
     kp = p.controller.kp if kp is None else np.asarray(kp, float)
@@ -399,6 +400,8 @@ def perturbation_check(lin: ClosedLoopLinearisation, q_star: np.ndarray, frictio
     dt = 1.0 / p.controller.rate_hz
     fr = friction_vector(model, friction)
     ctrl = lin.ctrl["cooperative_controller"]
+    if substeps is None:
+        substeps = plant_substeps(model, p.controller.rate_hz)
     step = plant_step_function(model, substeps)
     n_steps = round(duration / dt)
     iu = lay.independent

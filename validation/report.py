@@ -85,7 +85,8 @@ FIGURES = {  # file stem -> caption (also the alt text)
     "disturbance_joint_torques": "Disturbance: joint torques for the three compensation modes",
     "disturbance_valve_error": "Disturbance: valve-angle error for the three compensation modes",
     "disturbance_vehicle_effort": "Disturbance: vehicle forces and moments",
-    "kd_margin": "Eigenvalue margin versus K_D (continuous and 500 Hz zero-order hold)",
+    "kd_margin": "Eigenvalue margin versus K_D (continuous, and sampled at the controller rate "
+                 "with zero-order hold)",
     "task_eigenvalues": "Closed-loop eigenvalues along the valve task for the default gains",
 }
 
@@ -384,8 +385,9 @@ def margin_tables(a: LinearAnalysis) -> list[Table]:
                ["valve angle (deg)", "friction", "perturbation (rad)",
                 "max |x_nl - x_lin| / max |x_lin|", "decay nonlinear (1/s)",
                 "decay linear (1/s)"], rows,
-               "Same start (every independent joint perturbed, at rest), 500 Hz controller "
-               "with zero-order hold, RK4 plant with projection as in validation.closed_loop.")
+               "Same start (every independent joint perturbed, at rest), the controller at its "
+               "rate with zero-order hold, RK4 plant with projection as in "
+               "validation.closed_loop.")
     return [t1, t2, t3]
 
 
