@@ -496,6 +496,7 @@ class TreeDiff:
     extra: list[str]  # generated files (banner) in the tree that are no longer produced
     foreign: list[str] = field(default_factory=list)  # files without banner: not checked
     problem: str = ""  # the tree is not a directory
+    unbannered: list[str] = field(default_factory=list)  # differing files without the banner
 
     @property
     def clean(self) -> bool:
@@ -507,7 +508,7 @@ class TreeDiff:
         if self.clean:
             return "\n".join([f"{tree} is up to date", *notes])
         if self.problem:
-            return f"{tree} is stale: {self.problem}; run `{command}` to create it"
+            return f"{tree} is stale: {self.problem}"
         lines = [f"{tree} is stale: {len(self.differing)} differing, {len(self.missing)} "
                  f"missing, {len(self.extra)} extra file(s); run `{command}` to update"]
         for path, line, exp, act in self.differing:
@@ -516,6 +517,8 @@ class TreeDiff:
             lines.append(f"    found:    {act[:160]}")
         lines += [f"  missing: {m}" for m in self.missing]
         lines += [f"  extra:   {e} (generated, no longer produced)" for e in self.extra]
+        lines += [f"  note: {u} has lost its banner (edited by hand?); `uvms generate` does not "
+                  "overwrite files without it: move it away first" for u in self.unbannered]
         return "\n".join(lines + notes)
 
 
@@ -544,19 +547,25 @@ def compare_trees(expected_root: Path, actual_root: Path) -> TreeDiff:
     """Differences of ``actual_root`` from the freshly generated ``expected_root``. Files of
     ``actual_root`` without the banner are listed as foreign, not as differences."""
     if actual_root.exists() and not actual_root.is_dir():
-        return TreeDiff([], [], [], problem=f"{actual_root} is not a directory")
+        return TreeDiff([], [], [], problem=f"{actual_root} is not a directory: remove it or "
+                                            "choose another --out")
     if not actual_root.exists():
-        return TreeDiff([], [], [], problem=f"{actual_root} does not exist")
+        return TreeDiff([], [], [], problem=f"{actual_root} does not exist; `uvms generate` "
+                                            "creates it")
     exp, act = _tree(expected_root), _tree(actual_root)
     differing = []
     for rel in sorted(exp & act):
         a, b = (expected_root / rel).read_bytes(), (actual_root / rel).read_bytes()
         if a != b:
             differing.append((rel, *_first_difference(a, b)))
+    unbannered = [d[0] for d in differing if not _generated(actual_root / d[0])]
+    # Extra: what write_tree would remove (generated files in the generator's directories).
+    owned = {Path(rel).parent.as_posix() for rel in exp}
     others = sorted(act - exp)
-    extra = [rel for rel in others if _generated(actual_root / rel)]
+    extra = [rel for rel in others
+             if Path(rel).parent.as_posix() in owned and _generated(actual_root / rel)]
     foreign = [rel for rel in others if rel not in extra]
-    return TreeDiff(differing, sorted(exp - act), extra, foreign)
+    return TreeDiff(differing, sorted(exp - act), extra, foreign, unbannered=unbannered)
 
 
 def log_stderr(msg: str) -> None:

@@ -93,7 +93,7 @@ def _posture_deviation(model: UVMSModel, q0: np.ndarray) -> str:
         else:
             a = (d[i] + np.pi) % (2 * np.pi) - np.pi
             if abs(a) > POSTURE_ANGLE_TOL:
-                out.append(f"{names[i]} by {np.degrees(d[i]):.4g} deg")
+                out.append(f"{names[i]} by {np.degrees(a):.4g} deg")
     return ", ".join(out)
 
 
@@ -156,7 +156,7 @@ def check_geometry(model: UVMSModel) -> TaskPath:
     moved = _posture_deviation(model, q0)
     if moved:
         raise ParameterError([f"start_posture: the loop does not close at the stated start "
-                              f"posture; the nearest closed configuration moves {moved} "
+                              f"posture; the closed configuration found differs in {moved} "
                               f"(allowed: {np.degrees(POSTURE_ANGLE_TOL):g} deg, "
                               f"{POSTURE_POSITION_TOL * 100:g} cm)"], src)
     limit = model.params.task.max_G_v_condition

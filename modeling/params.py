@@ -463,10 +463,15 @@ def _cross_checks(v: dict[str, Any], problems: list[str]) -> None:
                 problems.append(f"arms.{arm_name}.joints[{i}].name: {j['name']!r} is taken by a "
                                 f"vehicle coordinate, force or the valve (reserved, in any case: "
                                 f"{' '.join(sorted(RESERVED_NAMES))})")
-            if j["name"] in names:
+            # Case-insensitive: the generated C upper-cases names (UVMS_IDX_W1).
+            key = j["name"].upper() if j["name"] is not None else None
+            if key is None:
+                continue
+            if key in names:
                 problems.append(f"arms.{arm_name}.joints[{i}].name: duplicate joint name "
-                                f"{j['name']!r} (also in {names[j['name']]})")
-            names[j["name"]] = f"arms.{arm_name}"
+                                f"{j['name']!r} (also in {names[key]}; names are compared "
+                                f"without case)")
+            names[key] = f"arms.{arm_name}"
     nc = len(arms["clamping"]["joints"])
     if nc != N_CLAMPING_JOINTS:
         problems.append(f"arms.clamping.joints: the closure (4 clamping equations) needs exactly "

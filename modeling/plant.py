@@ -144,11 +144,12 @@ def plant_substeps(model: UVMSModel, rate_hz: float) -> int:
     """Substeps per controller period that keep the RK4 plant inside its stability region.
     More than MAX_PLANT_SUBSTEPS is a ParameterError: the symbolic plant step unrolls every
     substep, and such a stiff valve or slow controller is not a plausible setup."""
-    need = int(np.ceil(stick_pole_estimate(model) / rate_hz / STIFF_STEP_LIMIT))
-    if need > MAX_PLANT_SUBSTEPS:
+    pole = stick_pole_estimate(model)
+    need = pole / rate_hz / STIFF_STEP_LIMIT
+    if not need <= MAX_PLANT_SUBSTEPS:  # also inf / nan (a vanishing smoothing speed)
         raise ParameterError([
-            f"valve.friction_smoothing_speed: the sticking valve (pole "
-            f"{stick_pole_estimate(model):.3g} 1/s) needs {need} RK4 substeps per "
-            f"{1e3 / rate_hz:g} ms controller period, more than {MAX_PLANT_SUBSTEPS}; raise "
-            f"friction_smoothing_speed or controller.rate_hz"], model.params.source)
-    return max(MIN_PLANT_SUBSTEPS, need)
+            f"valve.friction_smoothing_speed: the sticking valve (pole {pole:.3g} 1/s) needs "
+            f"{need:.3g} RK4 substeps per {1e3 / rate_hz:g} ms controller period, more than "
+            f"{MAX_PLANT_SUBSTEPS}; raise friction_smoothing_speed or controller.rate_hz"],
+            model.params.source)
+    return max(MIN_PLANT_SUBSTEPS, int(np.ceil(need)))

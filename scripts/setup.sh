@@ -31,8 +31,9 @@ command -v "$PY" >/dev/null 2>&1 || apt_install python3
 
 missing=()
 # The main job compiles the FMUs from generated_c/ (uvms fmu): a host C compiler and libc's
-# headers (libc6-dev comes with gcc).
+# headers (libc6-dev is only a recommendation of gcc, so it is asked for by name).
 { command -v gcc && command -v cc; } >/dev/null 2>&1 || missing+=(gcc)
+[ -e /usr/include/stdio.h ] || missing+=(libc6-dev)
 if [ "$MODE" = "--test" ]; then
     # Code generator tests (tests/test_codegen*.py): host clang, Cortex-M4F cross compiler
     # with newlib's libm, valgrind for the benchmark's instruction counts.

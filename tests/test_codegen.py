@@ -577,6 +577,13 @@ def test_check_passes_on_committed_tree_and_fails_on_modified(tmp_path, capsys):
     assert gen_cli.main(["generate", "--out", str(bad)]) == 0
     assert not (bad / "float" / "uvmsf_old.h").exists() and (bad / "float" / "notes.txt").exists()
     assert gen_cli.main(["generate", "--check", "--out", str(bad)]) == 0
+    # A generated file whose banner was edited away: --check says why generate will refuse it.
+    lost = bad / "double" / "uvms_J_f.h"
+    lost.write_text("/* my notes */\n" + lost.read_text().split("\n", 1)[1])
+    capsys.readouterr()
+    assert gen_cli.main(["generate", "--check", "--out", str(bad)]) == 1
+    assert "note: double/uvms_J_f.h has lost its banner" in capsys.readouterr().out
+    assert gen_cli.main(["generate", "--out", str(bad)]) == 2
 
 
 def test_output_directory_errors(tmp_path, capsys):
@@ -589,6 +596,8 @@ def test_output_directory_errors(tmp_path, capsys):
     assert f"error: {a_file} exists and is not a directory" in capsys.readouterr().err
     assert gen_cli.main(["generate", "--check", "--out", str(tmp_path / "absent")]) == 1
     assert f"{tmp_path / 'absent'} does not exist" in capsys.readouterr().out
+    assert gen_cli.main(["generate", "--check", "--out", str(a_file)]) == 1
+    assert f"{a_file} is not a directory: remove it" in capsys.readouterr().out
 
     mine = tmp_path / "mine"
     (mine / "sub").mkdir(parents=True)
@@ -603,7 +612,8 @@ def test_output_directory_errors(tmp_path, capsys):
     (mine / "sub" / "kept.h").write_text(banner + "\n")  # not a directory the generator owns
     assert gen_cli.main(["generate", "--out", str(mine)]) == 0
     assert (mine / "sub" / "kept.h").exists()
-    assert gen.compare_trees(COMMITTED, mine).differing == []
+    diff = gen.compare_trees(COMMITTED, mine)
+    assert diff.clean and diff.foreign == ["sub/kept.h"], diff.summary(str(mine))
 
 
 def test_uvms_command_has_generate():

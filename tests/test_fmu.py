@@ -5,6 +5,7 @@ sources they carry."""
 from __future__ import annotations
 
 import hashlib
+import os
 import re
 import shutil
 import subprocess
@@ -226,10 +227,16 @@ def test_token_names_the_toolchain(model, monkeypatch, tmp_path):
     monkeypatch.setattr(build, "TEMPLATES", templates)
     template = tokens()
     monkeypatch.undo()
-    fake_cc = tmp_path / "cc"
-    fake_cc.write_text("#!/bin/sh\necho 'fake cc 1.0'\n")
-    fake_cc.chmod(0o755)
-    monkeypatch.setenv("CC", str(fake_cc))
-    compiler = tokens()
-    for other in (flags, template, compiler):
-        assert all(other[n] != base[n] for n in base), (other, base)
+    # The compiler's version line: the same name ("cc" on PATH), two versions.
+    versions = []
+    for v in ("1.0", "2.0"):
+        bindir = tmp_path / f"bin{v}"
+        bindir.mkdir()
+        (bindir / "cc").write_text(f"#!/bin/sh\necho 'fake cc {v}'\n")
+        (bindir / "cc").chmod(0o755)
+        monkeypatch.setenv("PATH", f"{bindir}:{os.environ['PATH']}")
+        monkeypatch.delenv("CC", raising=False)
+        versions.append(tokens())
+    monkeypatch.undo()
+    assert all(flags[n] != base[n] and template[n] != base[n] for n in base)
+    assert all(versions[0][n] != versions[1][n] for n in base), versions

@@ -85,6 +85,8 @@ MALFORMED = [
      "start_posture", "does not close at the stated start posture"),
     ("valve-turn-zero", _sub(r"^valve_turn_deg = 90.0", "valve_turn_deg = 0.0"),
      "task.valve_turn_deg", "must not be zero"),
+    ("duplicate-joint-name-case", _sub(r'^name = "W2"', 'name = "w1"'),
+     "arms.working.joints[1].name", "duplicate"),
     ("reserved-joint-name", _sub(r'^name = "W2"', 'name = "X"'),
      "arms.working.joints[1].name", "reserved"),
     ("gain-count", _sub(r"^kd = \[20.0, 20.0, 20.0\]", "kd = [20.0, 20.0]"), "controller.kd",
@@ -206,3 +208,9 @@ def test_implausibly_stiff_valve_is_a_clear_error(tmp_path):
     (problem,) = info.value.problems
     assert problem.startswith("valve.friction_smoothing_speed:")
     assert f"more than {MAX_PLANT_SUBSTEPS}" in problem
+    # So small that the substep count overflows to infinity: still the same one-line error.
+    tiny = build_model(load_params(_write(tmp_path, _sub(
+        r"^friction_smoothing_speed = [0-9.e-]+", "friction_smoothing_speed = 1e-310")(
+        DEFAULT_TEXT))))
+    with pytest.raises(ParameterError, match="more than"):
+        plant_substeps(tiny, tiny.params.controller.rate_hz)

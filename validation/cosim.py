@@ -551,6 +551,9 @@ def cmd_cosim(args: object) -> int:
     html_path = refresh_cosim_section(out)
     if html_path is not None:
         print(f"updated {html_path} (section 5, FMU co-simulation check)")
+    elif (out / "report.html").is_file():
+        print(f"{out / 'report.html'} has no parameter stamp or co-simulation section (written "
+              f"by an older version): `uvms report --out {out}` rewrites it with these results")
     else:
         print(f"no report in {out}: `uvms report --out {out}` includes these results")
     if not report.passed:

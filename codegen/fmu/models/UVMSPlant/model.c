@@ -5,7 +5,8 @@
  * independent rates q_u_dot (W1..W3). Derivatives: q_all_dot = Lambda q_u_dot and q_u_ddot from
  * uvms_constrained_forward_dynamics (generated from the CasADi model).
  *
- * Co-simulation: a step of h runs n = substeps * h / period classical RK4 steps with the inputs
+ * Co-simulation: a step of h runs n = ceil(substeps * h / period) classical RK4 steps (at least
+ * one, so the internal step is at most period / substeps) with the inputs
  * held (zero-order hold), then projects the dependent coordinates onto g = 0 by Newton on G_v
  * (the dependent columns of uvms_constraint_jacobian) with backtracking, as
  * modeling.assembly.assemble does for the Python reference.
