@@ -94,6 +94,21 @@ def test_the_comparison_detects_a_changed_gain(model, fmus, loop):
     assert c.max_diff["q_all"] > TOLERANCES["q_all"]
 
 
+def test_the_comparison_checks_every_channel_against_its_tolerance(model, fmus, loop):
+    """Each compared channel, disturbed by twice its tolerance in one sample, fails the check
+    and reports that difference (the gain test above is caught through q_all alone)."""
+    case = _case(model, "valve-turn", "cooperative", 0.2)
+    res = run_cosim(model, fmus["2.0"]["UVMSPlant"], fmus["2.0"]["UVMSController"], case)
+    ref = loop.run(case)
+    assert compare(model, ref, res).passed
+    for key, tol in TOLERANCES.items():
+        values = getattr(res, key).copy()
+        values[len(values) // 2, ...] += 2 * tol
+        c = compare(model, ref, dataclasses.replace(res, **{key: values}))
+        assert not c.passed, key
+        assert c.max_diff[key] == pytest.approx(2 * tol, rel=1e-3), key
+
+
 def _uvms(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="uvms")
     sub = parser.add_subparsers(dest="command", required=True)

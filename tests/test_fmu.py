@@ -240,3 +240,21 @@ def test_token_names_the_toolchain(model, monkeypatch, tmp_path):
     monkeypatch.undo()
     assert all(flags[n] != base[n] and template[n] != base[n] for n in base)
     assert all(versions[0][n] != versions[1][n] for n in base), versions
+
+
+def test_objects_are_compiled_with_hidden_visibility(tmp_path):
+    """Second line of defence behind the linker version script: every global symbol of the
+    compiled objects (here a generated kernel, with the FMU build's CFLAGS) is HIDDEN, so even
+    a binary linked without the script exports nothing but what is marked for export."""
+    from codegen.fmu import build
+
+    src = GENERATED / "double" / "uvms_closure.c"
+    obj = tmp_path / "closure.o"
+    subprocess.run([build.compiler(), *build.CFLAGS, f"-I{GENERATED / 'double'}", "-c",
+                    str(src), "-o", str(obj)], check=True)
+    table = subprocess.run(["readelf", "-sW", str(obj)], capture_output=True, text=True,
+                           check=True).stdout
+    defined = [line.split() for line in table.splitlines()
+               if " GLOBAL " in line and " UND " not in line]
+    assert any(f[-1] == "uvms_closure" for f in defined), table
+    assert all(f[5] == "HIDDEN" for f in defined), [f for f in defined if f[5] != "HIDDEN"]

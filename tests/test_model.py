@@ -83,7 +83,7 @@ def test_constrained_terms_structure(model):
     path = task_path(model)
     for q in path.q_all[::15]:
         M_hat = model.eval("M_hat", q)
-        np.testing.assert_allclose(M_hat, M_hat.T, atol=1e-12)
+        assert np.array_equal(M_hat, M_hat.T)  # exactly: the lower triangle is a copy
         assert np.linalg.eigvalsh(M_hat)[0] > 0
         F = model.eval("F", q)
         M = model.eval("mass_matrix", q[: model.layout.n_r])

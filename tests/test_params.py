@@ -40,6 +40,8 @@ MALFORMED = [
     ("zero-mass", _sub(r"^mass = 30.0", "mass = 0.0"), "vehicle.mass", "must be positive"),
     ("negative-link-mass", _sub(r"^link_mass = 2.017", "link_mass = -2.017"),
      "arms.clamping.joints[1].link_mass", "must be positive"),
+    ("zero-link-mass", _sub(r"^link_mass = 2.017", "link_mass = 0.0"),
+     "arms.clamping.joints[1].link_mass", "must be positive"),
     ("inertia-not-pd", _sub(r"\[0.0, 1.2063, 0.0\]", "[0.0, -1.2063, 0.0]"),
      "vehicle.inertia", "positive definite"),
     ("inertia-not-symmetric",
@@ -208,6 +210,24 @@ def test_implausibly_stiff_valve_is_a_clear_error(tmp_path):
     (problem,) = info.value.problems
     assert problem.startswith("valve.friction_smoothing_speed:")
     assert f"more than {MAX_PLANT_SUBSTEPS}" in problem
+    # The limit itself: a smoothing speed that needs just over / under MAX_PLANT_SUBSTEPS.
+    from modeling.plant import STIFF_STEP_LIMIT, stick_pole_estimate
+
+    v, rate = model.params.valve, model.params.controller.rate_hz
+    worst = stick_pole_estimate(model) / (v.coulomb_friction / v.friction_smoothing_speed
+                                          + v.viscous_friction)
+    for factor, ok in ((0.9, True), (1.1, False)):
+        # need = (T_c / w + b) worst / rate / STIFF_STEP_LIMIT = factor * MAX_PLANT_SUBSTEPS
+        slope = factor * MAX_PLANT_SUBSTEPS * rate * STIFF_STEP_LIMIT / worst
+        w = v.coulomb_friction / (slope - v.viscous_friction)
+        m = build_model(load_params(_write(tmp_path, _sub(
+            r"^friction_smoothing_speed = [0-9.e-]+", f"friction_smoothing_speed = {w!r}")(
+            DEFAULT_TEXT))))
+        if ok:
+            assert abs(plant_substeps(m, rate) - 0.9 * MAX_PLANT_SUBSTEPS) <= 1  # ceil
+        else:
+            with pytest.raises(ParameterError, match="more than"):
+                plant_substeps(m, rate)
     # So small that the substep count overflows to infinity: still the same one-line error.
     tiny = build_model(load_params(_write(tmp_path, _sub(
         r"^friction_smoothing_speed = [0-9.e-]+", "friction_smoothing_speed = 1e-310")(
