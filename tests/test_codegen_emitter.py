@@ -7,6 +7,7 @@ compared with CasADi's virtual machine.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from pathlib import Path
 
@@ -133,3 +134,35 @@ def test_chunking_does_not_change_results(model, tmp_path):
         np.testing.assert_array_equal(Y, results[100000], err_msg=f"chunk size {cs}")
     ref = np.array(f.map(len(X))(ca.DM(X.T))).T
     np.testing.assert_array_equal(results[1][:, :10], ref)
+
+
+@pytest.mark.parametrize(("name", "chunk_size"), [("closure", 7), ("closure", 50), ("F", 250),
+                                                  ("cooperative_controller", 600)])
+def test_work_vector_is_the_peak_of_live_crossing_values(model, name, chunk_size):
+    """Values that cross a chunk boundary hold a slot of w from the chunk that defines them to
+    the last chunk that reads them; two values share a slot only when those chunk ranges do not
+    overlap, and the work size (<FN>_SZ_W) is the peak number of such values, not more."""
+    if name == "cooperative_controller":
+        from modeling.controller import build_controller_functions
+
+        f = build_controller_functions(model)[name]
+    else:
+        f = model.functions[name]
+    plan = emi.plan_chunks(f, chunk_size=chunk_size)
+    chunk_of = {v: c for c, g in enumerate(plan.groups) for v in g}
+    last = {}
+    for c, g in enumerate(plan.groups):
+        for v in g:
+            if plan.vals[v].op != ca.OP_INPUT:
+                for a in plan.vals[v].args:
+                    last[a] = c
+    span = {v: (chunk_of[v], last[v]) for v in plan.w_index}
+    assert all(b > a for a, b in span.values())  # only values that do cross a boundary
+    by_slot: dict[int, list[tuple[int, int]]] = {}
+    for v, slot in plan.w_index.items():
+        by_slot.setdefault(slot, []).append(span[v])
+    for slot, spans in by_slot.items():
+        spans.sort()
+        assert all(b1 < a2 for (_, b1), (a2, _) in itertools.pairwise(spans)), slot
+    peak = max(sum(a <= c <= b for a, b in span.values()) for c in range(len(plan.groups)))
+    assert plan.n_w == peak == len(by_slot) > 0
