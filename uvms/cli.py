@@ -31,14 +31,10 @@ def _cmd_model(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from codegen.outdir import OutputDirError, prepare_output_dir
     from modeling.model import build_model
     from validation.closed_loop import stderr_progress
-    from validation.scenarios import (
-        OutputDirError,
-        prepare_output_dir,
-        run_scenario,
-        write_scenario,
-    )
+    from validation.scenarios import run_scenario, write_scenario
 
     params = load_params(args.params)
     try:

@@ -511,8 +511,9 @@ def overlay_figure(model: UVMSModel, report: CosimReport, path: Path) -> Path:
 
 def cmd_cosim(args: object) -> int:
     """Handler of ``uvms cosim`` (codegen.fmu.cli registers it)."""
-    from codegen.fmu.build import FMUBuildError, prepare_output_dir
+    from codegen.fmu.build import FMUBuildError
     from codegen.fmu.cli import setup_error
+    from codegen.outdir import OutputDirError, prepare_output_dir
     from modeling.model import build_model
     from modeling.params import load_params
 
@@ -534,7 +535,7 @@ def cmd_cosim(args: object) -> int:
             prepare_output_dir(path)
         model = build_model(params)
         fmus = ensure_fmus(model, out / "fmu", versions, log=say)
-    except FMUBuildError as exc:
+    except (FMUBuildError, OutputDirError) as exc:
         return setup_error(exc)
     except OSError as exc:
         return setup_error(f"cannot write {exc.filename or out}: {exc.strerror or exc}")

@@ -874,9 +874,8 @@ def build_report(model: UVMSModel, out_dir: Path, from_dir: Path | None = None,
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    from codegen.outdir import OutputDirError, prepare_output_dir
     from modeling.model import build_model
-
-    from .scenarios import OutputDirError, prepare_output_dir
 
     try:
         if args.from_dir is not None and not args.from_dir.is_dir():

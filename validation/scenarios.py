@@ -125,24 +125,6 @@ def run_scenario(model: UVMSModel, name: str, loop: ClosedLoop | None = None,
     return ScenarioResult(name=name, results=results, summary=summary)
 
 
-class OutputDirError(RuntimeError):
-    """An output directory that cannot be created or written."""
-
-
-def prepare_output_dir(path: Path) -> None:
-    """Create ``path`` (and parents) and check that it takes files, or raise OutputDirError with
-    a one-line reason: called before a long run, so that a bad --out fails at once."""
-    if path.exists() and not path.is_dir():
-        raise OutputDirError(f"{path} exists and is not a directory")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".uvms-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise OutputDirError(f"cannot write to {path}: {exc.strerror or exc}") from None
-
-
 def write_scenario(out_dir: Path, model: UVMSModel, s: ScenarioResult) -> list[Path]:
     d = out_dir / s.name
     d.mkdir(parents=True, exist_ok=True)

@@ -90,20 +90,6 @@ def fmi_headers_dir() -> Path:
     return d
 
 
-def prepare_output_dir(out: Path) -> None:
-    """Create ``out`` (and parents) or raise FMUBuildError with a one-line reason; called before
-    anything is compiled so that a bad --out fails at once."""
-    if out.exists() and not out.is_dir():
-        raise FMUBuildError(f"{out} exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".uvms-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise FMUBuildError(f"cannot write to {out}: {exc.strerror or exc}") from None
-
-
 def compiler() -> str:
     cc = os.environ.get("CC", "cc")
     if shutil.which(cc) is None:
@@ -390,4 +376,4 @@ def dependencies_of(spec: FMUSpec, vr: int) -> tuple[int, ...] | None:
 
 
 __all__ = ["DEFAULT_GENERATED", "BuiltFMU", "FMUBuildError", "build_fmus",
-           "check_generated", "fmi_headers_dir", "prepare_output_dir", "render", "specs_for"]
+           "check_generated", "fmi_headers_dir", "render", "specs_for"]

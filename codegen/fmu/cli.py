@@ -89,7 +89,8 @@ def cmd_fmu(args: argparse.Namespace) -> int:
     from modeling.model import build_model
     from modeling.plant import plant_substeps
 
-    from .build import FMUBuildError, build_fmus, prepare_output_dir
+    from ..outdir import OutputDirError, prepare_output_dir
+    from .build import FMUBuildError, build_fmus
 
     t0 = time.perf_counter()
     params = load_params(args.params)
@@ -99,7 +100,7 @@ def cmd_fmu(args: argparse.Namespace) -> int:
         substeps = plant_substeps(model, params.controller.rate_hz)
         versions = FMI_VERSIONS if args.fmi == "both" else (args.fmi,)
         built = build_fmus(model, args.out, substeps, versions=versions, log=_log)
-    except FMUBuildError as exc:
+    except (FMUBuildError, OutputDirError) as exc:
         return setup_error(exc)
     except OSError as exc:
         return setup_error(f"cannot write {exc.filename or args.out}: {exc.strerror or exc}")
