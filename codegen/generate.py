@@ -423,9 +423,9 @@ class OutputError(RuntimeError):
     it holds files that the generator did not write)."""
 
 
-def _owned_dirs(files: dict[str, str]) -> set[str]:
+def _owned_dirs(paths: Iterable[str]) -> set[str]:
     """Directories (relative, "." for the top) that the generator writes into."""
-    return {Path(rel).parent.as_posix() for rel in files}
+    return {Path(rel).parent.as_posix() for rel in paths}
 
 
 def _generated(path: Path) -> bool:
@@ -536,11 +536,12 @@ def _first_difference(a: bytes, b: bytes) -> tuple[int, str, str]:
              min(len(la), len(lb)))
     x = la[i] if i < len(la) else None
     y = lb[i] if i < len(lb) else None
-    if x is not None and y is not None and x.rstrip("\r\n") == y.rstrip("\r\n"):
-        return (i + 1, f"line ending {_line_ending(x)}: {x.rstrip(chr(13) + chr(10))}",
-                f"line ending {_line_ending(y)}: {y.rstrip(chr(13) + chr(10))}")
-    return (i + 1, "<end of file>" if x is None else x.rstrip("\r\n"),
-            "<end of file>" if y is None else y.rstrip("\r\n"))
+    xs = "<end of file>" if x is None else x.rstrip("\r\n")
+    ys = "<end of file>" if y is None else y.rstrip("\r\n")
+    if x is not None and y is not None and xs == ys:
+        return (i + 1, f"line ending {_line_ending(x)}: {xs}",
+                f"line ending {_line_ending(y)}: {ys}")
+    return i + 1, xs, ys
 
 
 def compare_trees(expected_root: Path, actual_root: Path) -> TreeDiff:
@@ -560,7 +561,7 @@ def compare_trees(expected_root: Path, actual_root: Path) -> TreeDiff:
             differing.append((rel, *_first_difference(a, b)))
     unbannered = [d[0] for d in differing if not _generated(actual_root / d[0])]
     # Extra: what write_tree would remove (generated files in the generator's directories).
-    owned = {Path(rel).parent.as_posix() for rel in exp}
+    owned = _owned_dirs(exp)
     others = sorted(act - exp)
     extra = [rel for rel in others
              if Path(rel).parent.as_posix() in owned and _generated(actual_root / rel)]
