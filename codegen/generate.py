@@ -280,10 +280,47 @@ def _check_c(c: Check, fld: Field, p: Precision) -> tuple[str, str]:
     return loop, cond
 
 
+# Configurations in <prefix>_params.h are rounded so that the last-digit noise of the solvers
+# behind them (LAPACK in Newton, the adaptive ODE integrator of the task path: 1e-16..1e-14,
+# machine dependent) never reaches the text: the start to 12 significant digits (it is the
+# parameter file's posture polished by Newton), the mid-turn configuration to 1e-10 (m, rad).
+START_DIGITS = 12
+NOMINAL_DECIMALS = 10
+
+
+def _round_significant(x: float, digits: int) -> float:
+    return float(f"{x:.{digits}g}") + 0.0  # + 0.0: no negative zero
+
+
+def configuration_constants(model: UVMSModel) -> dict[str, list[float]]:
+    """Closed configurations for callers of the generated C: the start of the task (t = 0) and
+    the nominal mid-turn configuration with its joint rates at the task's peak valve speed."""
+    from modeling.assembly import min_velocity_direction, start_configuration, task_path
+
+    path = model.task if model.task is not None else task_path(model)
+    start = start_configuration(model)
+    mid = path.q_all[len(path.q_all) // 2]
+    rates = min_velocity_direction(model, mid) * model.params.task.peak_speed
+    return {
+        "START_Q_ALL": [_round_significant(float(x), START_DIGITS) for x in start],
+        "NOMINAL_Q_ALL": [round(float(x), NOMINAL_DECIMALS) + 0.0 for x in mid],
+        "NOMINAL_Q_U_DOT": [round(float(x), NOMINAL_DECIMALS) + 0.0 for x in rates],
+    }
+
+
 def _param_constants(model: UVMSModel) -> list[tuple[str, str, list[float] | float]]:
     """(name, doc, value) of the real-valued parameter constants of <prefix>_params.h."""
     p = model.params
+    conf = configuration_constants(model)
     return [
+        ("START_Q_ALL", "closed configuration at the start of the task, q_all [x y z phi theta "
+         "psi, joints, valve] (m, rad); the loop closes to ~1e-12 (|closure|), rounded to "
+         f"{START_DIGITS} significant digits", conf["START_Q_ALL"]),
+        ("NOMINAL_Q_ALL", "closed configuration of the nominal task at mid-turn (valve angle "
+         "start + turn / 2), q_all (m, rad); closes to ~1e-10 (rounded to "
+         f"{NOMINAL_DECIMALS} decimals)", conf["NOMINAL_Q_ALL"]),
+        ("NOMINAL_Q_U_DOT", "independent joint rates q_u_dot at NOMINAL_Q_ALL on the nominal "
+         "path at the task's peak valve speed (rad/s)", conf["NOMINAL_Q_U_DOT"]),
         ("GRAVITY", "gravity (m/s^2)", p.gravity),
         ("WATER_DENSITY", "water density (kg/m^3)", p.water_density),
         ("WORKING_LINK_LENGTHS", "working-arm link lengths (m)",
@@ -378,9 +415,37 @@ def render(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str] | No
 
     files.update(joint_files(env, common, params, names))
     files.update(render_protocol(banner(params)))  # generated_c/protocol/ (docs/protocol.md)
+    files["CMakeLists.txt"] = _cmake_project(env, common, files)
     files["README.md"] = env.get_template("README.md.j2").render(**common)
     files["manifest.json"] = manifest(model, kernels, skipped or {}, files)
     return files
+
+
+LIBRARY_DESCRIPTIONS = {
+    "double": "UVMS model kernels, double precision",
+    "float": "UVMS model kernels, single precision (float only, no double arithmetic)",
+    "protocol": "UVMS bus protocol pack/unpack (cantools, integers only)",
+}
+
+
+def _cmake_project(env: jinja2.Environment, common: dict[str, object],
+                   files: dict[str, str]) -> str:
+    """CMakeLists.txt: static libraries of the tree's own sources (listed, not globbed, so
+    that the file changes when a kernel is added or dropped), install rules, find_package
+    config and pkg-config files."""
+    libraries = []
+    for name in ("double", "float", "protocol"):
+        sources = sorted(rel for rel in files if rel.startswith(f"{name}/") and rel.endswith(".c"))
+        if sources:
+            libraries.append({"name": name, "subdir": name, "sources": sources,
+                              "description": LIBRARY_DESCRIPTIONS[name],
+                              "libm": name != "protocol"})
+    dirs: dict[str, list[str]] = {}
+    for rel in sorted(files):
+        if rel.endswith(".h"):
+            dirs.setdefault(Path(rel).parent.as_posix().replace(".", ""), []).append(rel)
+    return env.get_template("CMakeLists.txt.j2").render(
+        **common, libraries=libraries, header_dirs=sorted(dirs.items()))
 
 
 def _kernel_context(k: Kernel, p: Precision) -> dict[str, object]:
@@ -400,6 +465,7 @@ def _kernel_context(k: Kernel, p: Precision) -> dict[str, object]:
         "k": k, "fn": fn, "FN": f"{p.macro}_{_c_ident(k.name)}", "chunks": chunks,
         "zero_lines": zero_lines, "decls": [_wrap_decl(p.ctype, c.values) for c in chunks],
         "checks": checks, "unused_inputs": [x for i, x in enumerate(k.inputs) if i not in used],
+        "ignored": ignored_inputs(k),
         "sz_w": k.work_size, "chunk_size": k.spec.chunk_size or CHUNK_SIZE,
     }
 
@@ -421,6 +487,56 @@ def _wrap_decl(ctype: str, slots: tuple[int, ...], width: int = 96) -> list[str]
 
 def _used_inputs(k: Kernel) -> set[int]:
     return {ins.inputs[0] for ins in k.instrs if ins.op == ca.OP_INPUT}
+
+
+def _ranges(indices: list[int]) -> str:
+    """[0, 1, 2, 5, 9, 10] -> '0..2, 5, 9..10'."""
+    parts, start = [], None
+    for j, i in enumerate(indices):
+        if start is None:
+            start = i
+        if j + 1 == len(indices) or indices[j + 1] != i + 1:
+            parts.append(str(start) if start == i else f"{start}..{i}")
+            start = None
+    return ", ".join(parts)
+
+
+def _entry_names(x: Field) -> list[str] | None:
+    """Names of a vector input's entries, from the bracketed list of its documentation when
+    that list has one name per entry (e.g. q_all: [x y z phi ... valve])."""
+    m = re.search(r"\[([^\]]*)\]", x.doc)
+    if not m or len(x.dims) != 1:
+        return None
+    names = m.group(1).split()
+    return names if len(names) == x.size else None
+
+
+def ignored_inputs(k: Kernel) -> list[dict[str, object]]:
+    """Inputs, or entries of inputs, that no output of the kernel reads (after CSE): a caller
+    may pass any finite value there. [{"field", "entries" (C index ranges or "" for the whole
+    input), "names"}], in input order."""
+    read: dict[int, set[int]] = {}
+    for ins in k.instrs:
+        if ins.op == ca.OP_INPUT:
+            read.setdefault(ins.inputs[0], set()).add(ins.inputs[1])
+    out: list[dict[str, object]] = []
+    for i, x in enumerate(k.inputs):
+        used = read.get(i, set())
+        unread = [nz for nz in range(len(x.nz_rc)) if nz not in used]
+        if not unread:
+            continue
+        if len(unread) == len(x.nz_rc):
+            out.append({"field": x.name, "entries": "", "names": "", "nz": unread})
+            continue
+        names = _entry_names(x)
+        if len(x.dims) == 1:
+            idx = [x.nz_rc[nz][0] if x.cols == 1 else x.nz_rc[nz][1] for nz in unread]
+            entries = f"[{_ranges(idx)}]"
+        else:
+            entries = ", ".join(f"[{r}][{c}]" for r, c in (x.nz_rc[nz] for nz in unread))
+        out.append({"field": x.name, "entries": entries, "nz": unread,
+                    "names": " ".join(names[j] for j in idx) if names else ""})
+    return out
 
 
 def manifest(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str],
@@ -448,6 +564,8 @@ def manifest(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str],
                 "inputs": [_io_doc(x) for x in k.inputs],
                 "outputs": [_io_doc(x) for x in k.outputs],
                 "checks": k.check_descriptions(),
+                # input name -> structural non-zeros that no output reads (header: "Ignored")
+                "ignored_inputs": {g["field"]: g["nz"] for g in ignored_inputs(k)},
                 "singularity_indicators": [f"rho_{s.matrix} ({s.kind})" for s in k.spec.singular],
             } for k in kernels
         },

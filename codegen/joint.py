@@ -141,8 +141,9 @@ def config_context(params: UVMSParams, names: list[str]) -> dict[str, object]:
 
 def plant_context(params: UVMSParams) -> dict[str, object]:
     jm = params.joint_module
-    rig = jmod.discrete_plant(jm, "rig")
-    locked = jmod.discrete_plant(jm, "locked")
+    # Exact (mpmath) exponential: the constants are then the same on every machine.
+    rig = jmod.discrete_plant(jm, "rig", exact=True)
+    locked = jmod.discrete_plant(jm, "locked", exact=True)
     seals = [(c.joint, [_double(v) for v in jmod.true_seal(params, c.joint)])
              for c in jm.joints]
     ts = jm.torque_sensor

@@ -2,6 +2,25 @@
 /**
  * @file uvms_model.h
  * Identity and layout of the model the generated code was built from (precision independent).
+ *
+ * Conventions of every uvms_* / uvmsf_* function (shared/DESIGN.md 2.1-2.6, docs/model.md):
+ * - Units: SI (m, rad, s, N, N m, kg); angles in rad, never wrapped by the kernels except in the
+ *   closure residual.
+ * - Frames: earth frame {O} NED (z down) at the clamping arm's grip; body frame {B} of the
+ *   vehicle x forward, y starboard, z down. eta = [x y z phi theta psi] is the vehicle pose in
+ *   {O} with Fossen's zyx roll-pitch-yaw; q_all = [eta, working joints, clamping joints, valve].
+ * - Joint angles and torques: positive about the joint axis of the parameter file (right-hand
+ *   rule); a positive joint torque accelerates its joint in the positive direction. The valve
+ *   angle grows during the task (the turn is +VALVE_TURN).
+ * - tau_r = [body wrench X Y Z K M N; joint torques]: what the actuators apply; the wrench
+ *   acts on the vehicle at the origin of {B}, in {B} axes.
+ * - f_d: the external (disturbance) wrench that the environment applies to the vehicle, at the
+ *   origin of {B}, in {B} axes; the same sign for the observer's estimate. Compensation cancels
+ *   it: in vehicle-only compensation (UVMS_MODE_VEHICLE_COMPENSATION) the body wrench of tau_r
+ *   carries -f_d; in the other modes F^T tau_r = u - J_b^T f_d, i.e. the share (F^T)^#_W
+ *   J_b^T (-f_d) is distributed over vehicle and joints with the weights W. A measured f_d of
+ *   the wrong sign doubles the disturbance instead of cancelling it.
+ * - Matrices are row-major [row][column]; zeta = [nu (body twist v, w); q_w_dot; q_c_dot].
  */
 #ifndef UVMS_MODEL_H
 #define UVMS_MODEL_H

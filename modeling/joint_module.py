@@ -194,15 +194,28 @@ def seal_linearisation(cal: JointCalibration, case: str) -> tuple[float, float]:
     raise ValueError(f"unknown seal case {case!r} (known: {', '.join(SEAL_CASES)})")
 
 
-def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation: expm([[A, B], [0, 0]] T) = [[Ad, Bd], [0, I]]."""
-    from scipy.linalg import expm
+def zoh(A: np.ndarray, B: np.ndarray, T: float, exact: bool = False
+        ) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation: expm([[A, B], [0, 0]] T) = [[Ad, Bd], [0, I]].
 
+    scipy's expm is accurate to about 1e-12 relative on these stiff blocks (entries from 1e-16
+    to 1e4), and its last digits move with the BLAS build; ``exact`` evaluates the exponential
+    in 40-digit arithmetic (mpmath), correctly rounded to double and the same on every machine,
+    for what the generator writes into generated_c/ (about 50 ms instead of 1 ms)."""
     n, m = B.shape
     blk = np.zeros((n + m, n + m))
     blk[:n, :n] = A
     blk[:n, n:] = B
-    e = expm(blk * T)
+    if exact:
+        import mpmath
+
+        with mpmath.workdps(40):
+            e = np.array((mpmath.expm(mpmath.matrix(blk.tolist()) * mpmath.mpf(T))).tolist(),
+                         dtype=float)
+    else:
+        from scipy.linalg import expm
+
+        e = expm(blk * T)
     return e[:n, :n], e[:n, n:]
 
 
@@ -225,12 +238,13 @@ class DiscretePlant:
 
 
 def discrete_plant(jm: JointModule, condition: str = "rig", load_inertia: float = 0.0,
-                   seal: tuple[float, float] = (0.0, 0.0)) -> DiscretePlant:
+                   seal: tuple[float, float] = (0.0, 0.0), exact: bool = False
+                   ) -> DiscretePlant:
     """``continuous_plant`` discretised exactly (ZOH) at the torque-loop period, duty delayed by
-    one period (an extra state)."""
+    one period (an extra state); ``exact``: see ``zoh``."""
     c = continuous_plant(jm, condition, load_inertia, seal)
     T = jm.torque_loop.period
-    Ad, Bd = zoh(c.A, c.B, T)
+    Ad, Bd = zoh(c.A, c.B, T, exact)
     n, m = Bd.shape
     A = np.zeros((n + 1, n + 1))
     A[:n, :n] = Ad

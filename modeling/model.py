@@ -28,6 +28,9 @@ class UVMSModel:
     scene: Scene
     functions: dict[str, ca.Function] = field(default_factory=dict)
     build_seconds: float = 0.0
+    # The nominal valve-task path found by the geometry check (modeling.assembly.TaskPath;
+    # None when the model was built without checks).
+    task: object | None = None
 
     def __getitem__(self, name: str) -> ca.Function:
         return self.functions[name]
@@ -182,7 +185,7 @@ def build_model(params: UVMSParams, options: dyn.ModelOptions | None = None,
     if check:
         from .assembly import check_geometry
 
-        check_geometry(model)
+        model.task = check_geometry(model)
     model.build_seconds = time.perf_counter() - t0
     return model
 

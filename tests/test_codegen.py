@@ -179,10 +179,11 @@ def test_banner_in_every_file(tree, model):
     assert "/work" not in banner and "default.toml" not in banner
     assert model.params.digest in banner and GENERATOR_VERSION in banner
     files = sorted(p for p in tree.rglob("*") if p.is_file())
-    # 4 shared files; joint/: the calibration and plant headers; 3 of the bus protocol
-    # (tests/test_protocol.py); float/uvmsf_thrusters.h (the firmware's thruster allocation
-    # constants); per precision its umbrella and params headers and a .h/.c per kernel.
-    assert len(files) == 4 + 2 + 3 + 1 + sum(2 + 2 * sum(p in k.precisions for k in KERNELS)
+    # 5 shared files (README, manifest, CMakeLists.txt, status and model headers); joint/: the
+    # calibration and plant headers; 3 of the bus protocol (tests/test_protocol.py);
+    # float/uvmsf_thrusters.h (the firmware's thruster allocation constants); per precision
+    # its umbrella and params headers and a .h/.c per kernel.
+    assert len(files) == 5 + 2 + 3 + 1 + sum(2 + 2 * sum(p in k.precisions for k in KERNELS)
                                              for p in ("double", "float"))
     for f in files:
         first = f.read_text().splitlines()[0]
@@ -759,9 +760,10 @@ def test_a_renamed_copy_changes_nothing_and_check_shows_a_gain_change(tmp_path, 
     # The gain is a runtime input of the kernels: beyond the banner only its default constant
     # and the files that hold the parameter hash or values change.
     assert real == {"double/uvms_params.h", "float/uvmsf_params.h", "uvms_model.h",
-                    "README.md", "manifest.json", "joint/uvms_joint_config.h"}, report
+                    "README.md", "manifest.json", "joint/uvms_joint_config.h",
+                    "CMakeLists.txt"}, report
     assert "controller.kp: [300.0, 300.0, 300.0] -> [250.0, 300.0, 300.0]" in report
     n_files = sum(1 for f in out.rglob("*") if f.is_file())
-    assert f"6 file(s) differ, {n_files - 6} in the banner only" in report
+    assert f"7 file(s) differ, {n_files - 7} in the banner only" in report
     assert gen_cli.main(["generate", "--params", str(copy), "--out", str(out)]) == 0
     assert all(f.stat().st_mtime != old for f in out.rglob("*") if f.is_file())

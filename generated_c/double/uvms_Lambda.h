@@ -41,6 +41,10 @@ typedef struct uvms_Lambda_work {
  * in->q_all: all coordinates [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve] (m, rad)
  * out->Lambda: Lambda, row-major [coordinate of q_all][independent joint]
  *
+ * Ignored inputs: no output depends on these (any finite value gives the same result; they
+ * are still checked for finiteness, so NaN there is UVMS_ERR_NONFINITE_INPUT):
+ *   in->q_all[0..2] (x y z)
+ *
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *

@@ -52,6 +52,10 @@ typedef struct uvms_constrained_forward_dynamics_work {
  * out->q_u_ddot: independent joint accelerations [W1 W2 W3] (rad/s^2)
  * out->q_all_dot: rates of all coordinates [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve] (eta_dot: NED rates, rad/s)
  *
+ * Ignored inputs: no output depends on these (any finite value gives the same result; they
+ * are still checked for finiteness, so NaN there is UVMS_ERR_NONFINITE_INPUT):
+ *   in->q_all[0..2] (x y z)
+ *
  * Domain (else UVMS_ERR_INVALID_INPUT):
  *   valve_friction[0] >= 0
  *   valve_friction[1] >= 0

@@ -40,6 +40,10 @@ typedef struct uvms_constraint_jacobian_work {
  * in->q_all: all coordinates [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve] (m, rad)
  * out->constraint_jacobian: G = dg/dq_all, row-major [equation][coordinate]
  *
+ * Ignored inputs: no output depends on these (any finite value gives the same result; they
+ * are still checked for finiteness, so NaN there is UVMS_ERR_NONFINITE_INPUT):
+ *   in->q_all[0..2] (x y z)
+ *
  * Reentrant, no dynamic memory, no static state: 569 CasADi instructions
  * (arithmetic, libm calls, constants, input reads and output writes).
  *

@@ -66,6 +66,12 @@ typedef struct uvms_controller_jvp_work {
  * out->d_tau_r: seed: direction in tau_r [X Y Z K M N; W1 W2 W3 C1 C2 C3] (plant_dynamics_jvp); directional derivative of tau_r (controller_jvp)
  * out->d_u: directional derivative of u [W1 W2 W3]
  *
+ * Ignored inputs: no output depends on these (any finite value gives the same result; they
+ * are still checked for finiteness, so NaN there is UVMS_ERR_NONFINITE_INPUT):
+ *   in->q_all[0..2] (x y z)
+ *   in->q_all_d[0..5, 9..12] (x y z phi theta psi C1 C2 C3 valve)
+ *   in->d_q_all[0..2] (x y z)
+ *
  * Domain (else UVMS_ERR_INVALID_INPUT):
  *   every entry of weights > 0
  *   max(weights) <= 1000 min(weights)

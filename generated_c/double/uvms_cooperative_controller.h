@@ -60,6 +60,11 @@ typedef struct uvms_cooperative_controller_work {
  * out->tau_r: actuated forces [body wrench X Y Z K M N; joint torques W1 W2 W3 C1 C2 C3] (N, N m)
  * out->u: joint-space command u = K_D e_dot + K_P e (N m)
  *
+ * Ignored inputs: no output depends on these (any finite value gives the same result; they
+ * are still checked for finiteness, so NaN there is UVMS_ERR_NONFINITE_INPUT):
+ *   in->q_all[0..2] (x y z)
+ *   in->q_all_d[0..5, 9..12] (x y z phi theta psi C1 C2 C3 valve)
+ *
  * Domain (else UVMS_ERR_INVALID_INPUT):
  *   every entry of weights > 0
  *   max(weights) <= 1000 min(weights)

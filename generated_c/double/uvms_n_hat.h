@@ -43,6 +43,10 @@ typedef struct uvms_n_hat_work {
  * in->q_u_dot: independent joint rates [W1 W2 W3] (rad/s)
  * out->n_hat: n_hat (N m)
  *
+ * Ignored inputs: no output depends on these (any finite value gives the same result; they
+ * are still checked for finiteness, so NaN there is UVMS_ERR_NONFINITE_INPUT):
+ *   in->q_all[0..2] (x y z)
+ *
  * Singularity (else UVMS_ERR_NEAR_SINGULAR):
  *   out->rho_G_v >= UVMS_NEAR_SINGULAR_TOL, singularity indicator of G_v, |det| / prod(row norms), in [0, 1]
  *

@@ -16,6 +16,12 @@
 /** Scalar type of the uvms_* functions. */
 typedef double uvms_real;
 
+/** closed configuration at the start of the task, q_all [x y z phi theta psi, joints, valve] (m, rad); the loop closes to ~1e-12 (|closure|), rounded to 12 significant digits */
+#define UVMS_START_Q_ALL { -1.1908250064999999, 0.19005308422100001, -0.49910616844200001, 0.0, 0.0, 0.0, -0.69813170079800002, 1.2217304764000001, 1.0471975512, 0.52359877559800005, -1.0471975512, -0.78539816339699997, 0.78539816339699997 }
+/** closed configuration of the nominal task at mid-turn (valve angle start + turn / 2), q_all (m, rad); closes to ~1e-10 (rounded to 10 decimals) */
+#define UVMS_NOMINAL_Q_ALL { -0.99138012399999997, -0.012589301799999999, -0.49910616839999999, 0.0, 0.0, 0.1818489314, -0.4192102009, 0.73805280019999997, 2.2192008221999999, 1.0286512632, -1.7340989702, -0.78539816340000002, 1.5707963268 }
+/** independent joint rates q_u_dot at NOMINAL_Q_ALL on the nominal path at the task's peak valve speed (rad/s) */
+#define UVMS_NOMINAL_Q_U_DOT { 0.0240329154, 0.0058598193000000002, 0.041504896100000001 }
 /** gravity (m/s^2) */
 #define UVMS_GRAVITY 9.8100000000000005
 /** water density (kg/m^3) */

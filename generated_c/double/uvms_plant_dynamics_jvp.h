@@ -60,6 +60,11 @@ typedef struct uvms_plant_dynamics_jvp_work {
  * out->d_q_u_ddot: directional derivative of q_u_ddot [W1 W2 W3]
  * out->d_q_all_dot: directional derivative of q_all_dot [x y z phi theta psi W1 W2 W3 C1 C2 C3 valve]
  *
+ * Ignored inputs: no output depends on these (any finite value gives the same result; they
+ * are still checked for finiteness, so NaN there is UVMS_ERR_NONFINITE_INPUT):
+ *   in->q_all[0..2] (x y z)
+ *   in->d_q_all[0..2] (x y z)
+ *
  * Domain (else UVMS_ERR_INVALID_INPUT):
  *   valve_friction[0] >= 0
  *   valve_friction[1] >= 0

@@ -60,6 +60,10 @@ typedef struct uvmsf_disturbance_observer_work {
  * out->r_hat: generalised disturbance estimate on [W1 W2 W3], J_b^T f_d_hat + r_unexplained (N m)
  * out->r_unexplained: filtered part of the residual that no horizontal body force explains (model error indicator) on [W1 W2 W3] (N m)
  *
+ * Ignored inputs: no output depends on these (any finite value gives the same result; they
+ * are still checked for finiteness, so NaN there is UVMS_ERR_NONFINITE_INPUT):
+ *   in->q_all[0..2] (x y z)
+ *
  * Domain (else UVMS_ERR_INVALID_INPUT):
  *   dt > 0
  *   observer_bandwidth > 0

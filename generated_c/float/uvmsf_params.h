@@ -16,6 +16,12 @@
 /** Scalar type of the uvmsf_* functions. */
 typedef float uvmsf_real;
 
+/** closed configuration at the start of the task, q_all [x y z phi theta psi, joints, valve] (m, rad); the loop closes to ~1e-12 (|closure|), rounded to 12 significant digits */
+#define UVMSF_START_Q_ALL { -1.19082499f, 0.19005309f, -0.499106169f, 0.0f, 0.0f, 0.0f, -0.69813168f, 1.22173047f, 1.04719758f, 0.52359879f, -1.04719758f, -0.785398185f, 0.785398185f }
+/** closed configuration of the nominal task at mid-turn (valve angle start + turn / 2), q_all (m, rad); closes to ~1e-10 (rounded to 10 decimals) */
+#define UVMSF_NOMINAL_Q_ALL { -0.991380095f, -0.0125893019f, -0.499106169f, 0.0f, 0.0f, 0.181848928f, -0.419210196f, 0.738052785f, 2.21920085f, 1.02865124f, -1.73409891f, -0.785398185f, 1.57079637f }
+/** independent joint rates q_u_dot at NOMINAL_Q_ALL on the nominal path at the task's peak valve speed (rad/s) */
+#define UVMSF_NOMINAL_Q_U_DOT { 0.024032915f, 0.00585981924f, 0.0415048972f }
 /** gravity (m/s^2) */
 #define UVMSF_GRAVITY 9.81000042f
 /** water density (kg/m^3) */
