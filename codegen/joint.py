@@ -42,6 +42,9 @@ CALIBRATION_FIELDS = (
     ("pi_kp", "float", "PI proportional gain (duty counts per N m)"),
     ("pi_ki", "float", "PI integral gain (duty counts per N m s; the integrator adds "
      "pi_ki * T * e each torque-loop period T)"),
+    ("torque_rate_gain", "float", "torque-rate (D) gain (duty counts per N m/s): the duty "
+     "loses torque_rate_gain times the filtered backward difference of the sensed torque, "
+     "outside the integrator"),
     ("duty_limit", "int32_t", "largest |duty| written to the PWM (counts)"),
     ("duty_slew", "int32_t", "largest duty change per torque-loop period (counts)"),
     ("over_torque", "float", "|sensed torque| above this latches the over-torque error (N m)"),
@@ -128,6 +131,9 @@ def config_context(params: UVMSParams, names: list[str]) -> dict[str, object]:
          "paper Table 2"),
         ("VELOCITY_FILTER_HZ", f(jm.torque_loop.velocity_filter_hz), "cut-off of the "
          "first-order filter of the encoder rate used by the viscous seal term (Hz)"),
+        ("TORQUE_RATE_FILTER_HZ", f(jm.torque_loop.torque_rate_filter_hz), "cut-off of the "
+         "first-order filter of the sensed torque's backward difference (torque-rate term, "
+         "Hz)"),
         ("SUPPLY_VOLTS_PER_COUNT", f(jm.driver.volts_per_count), "bridge voltage per duty count "
          "(V), bus voltage / full scale"),
     ]

@@ -421,6 +421,7 @@ JOINT_CALIBRATION_SCHEMA: dict[str, Any] = {
     "viscous_b": number(nonneg=True),
     "pi_kp": number(positive=True),
     "pi_ki": number(nonneg=True),
+    "torque_rate_gain": number(nonneg=True),
     "duty_limit": integer_in(1, 1 << 16),
     "duty_slew": integer_in(1, 1 << 16),
     "over_torque": number(positive=True),
@@ -475,6 +476,7 @@ JOINT_MODULE_SCHEMA: dict[str, Any] = {
         "step_budget_instructions": integer_in(1, 1 << 24),
         "max_cpu_share": number(positive=True, hi=1.0),
         "velocity_filter_hz": number(positive=True),
+        "torque_rate_filter_hz": number(positive=True),
     },
     "joints": [1, JOINT_CALIBRATION_SCHEMA],
 }
@@ -772,6 +774,7 @@ class JointTorqueLoop:
     step_budget_instructions: int
     max_cpu_share: float
     velocity_filter_hz: float
+    torque_rate_filter_hz: float  # first-order filter of the sensed torque's backward difference
 
     @property
     def period(self) -> float:
@@ -796,6 +799,7 @@ class JointCalibration:
     viscous_b: float  # N m s/rad
     pi_kp: float  # duty counts per N m
     pi_ki: float  # duty counts per (N m s)
+    torque_rate_gain: float  # duty counts per (N m/s) of the filtered sensed-torque rate
     duty_limit: int  # counts
     duty_slew: int  # counts per torque-loop period
     over_torque: float  # N m
@@ -1085,6 +1089,10 @@ def _joint_module_checks(v: dict[str, Any], problems: list[str]) -> None:
             problems.append(f"joint_module.driver.pwm_hz: {dr['pwm_hz']:g} Hz must be an integer "
                             f"multiple of the torque-loop rate {rate:g} Hz (the torque sample "
                             f"is taken at a fixed point of the PWM period)")
+    fr = tl["torque_rate_filter_hz"]
+    if None not in (rate, fr) and 2.0 * fr >= rate:
+        problems.append(f"joint_module.torque_loop.torque_rate_filter_hz: {fr:g} Hz is not "
+                        f"below the torque loop's Nyquist frequency {rate / 2:g} Hz")
     if None not in (rate, tl["cpu_hz"], tl["step_budget_instructions"], tl["max_cpu_share"]):
         share = tl["step_budget_instructions"] / tl["cpu_hz"] * rate
         if share > tl["max_cpu_share"]:
@@ -1110,6 +1118,18 @@ def _calibration_checks(where: str, c: dict[str, Any], jm: dict[str, Any], capac
     if None not in (c["duty_slew"], c["duty_limit"]) and c["duty_slew"] > c["duty_limit"]:
         problems.append(f"{where}.duty_slew: {c['duty_slew']} counts per period exceeds "
                         f"duty_limit {c['duty_limit']} (no slew limit at all)")
+    tl = jm["torque_loop"]
+    kdt, fr, rate = c["torque_rate_gain"], tl["torque_rate_filter_hz"], tl["rate_hz"]
+    if None not in (kdt, fr, rate, c["torque_gain"], c["duty_slew"]) and 2.0 * fr < rate:
+        # One ADC count of change (noise) moves the filtered rate by (1 - a) / T per count in
+        # the next period; through k_dt that duty step must stay within the slew limit, or
+        # sensor noise alone keeps the duty on its slew limit (a nonlinear loop).
+        a = math.exp(-2.0 * math.pi * fr / rate)
+        step = kdt * abs(c["torque_gain"]) * (1.0 - a) * rate
+        if step > c["duty_slew"]:
+            problems.append(f"{where}.torque_rate_gain: one ADC count of sensor change gives "
+                            f"{step:.3g} duty counts through the torque-rate term, more than "
+                            f"duty_slew {c['duty_slew']}")
     ot = c["over_torque"]
     if ot is not None and capacity is not None and ot <= capacity:
         problems.append(f"{where}.over_torque: {ot:g} N m must exceed the joint capacity "

@@ -37,7 +37,8 @@ static bool calibration_usable(const uvms_joint_calibration *k)
            k->command_timeout_periods > 0 && finite_f(k->torque_offset_counts) &&
            finite_f(k->torque_gain) && finite_f(k->dahl_sigma0) && k->dahl_sigma0 >= 0.0f &&
            finite_f(k->dahl_tc) && finite_f(k->viscous_b) && finite_f(k->pi_kp) &&
-           finite_f(k->pi_ki) && finite_f(k->over_torque) && k->over_torque > 0.0f;
+           finite_f(k->pi_ki) && finite_f(k->torque_rate_gain) && k->torque_rate_gain >= 0.0f &&
+           finite_f(k->over_torque) && k->over_torque > 0.0f;
 }
 
 bool joint_core_init(joint_core *c, const uvms_joint_calibration *cal,
@@ -57,6 +58,8 @@ bool joint_core_init(joint_core *c, const uvms_joint_calibration *cal,
     c->velocity_alpha = expf(-TWO_PI * UVMS_JOINT_VELOCITY_FILTER_HZ *
                              UVMS_JOINT_TORQUE_LOOP_PERIOD_S);
     c->ki_t = cal->pi_ki * UVMS_JOINT_TORQUE_LOOP_PERIOD_S;
+    c->torque_rate_alpha = expf(-TWO_PI * UVMS_JOINT_TORQUE_RATE_FILTER_HZ *
+                                UVMS_JOINT_TORQUE_LOOP_PERIOD_S);
     c->dahl_decay_per_rad = cal->dahl_tc > 0.0f ? cal->dahl_sigma0 / cal->dahl_tc : 0.0f;
     c->emf_duty_per_rad_s = o.back_emf_feedforward * JOINT_MOTOR_BACK_EMF_V_S_PER_RAD *
                             UVMS_JOINT_GEAR_RATIO / UVMS_JOINT_SUPPLY_VOLTS_PER_COUNT;
@@ -208,10 +211,20 @@ static void sense_torque(joint_core *c, const joint_board_sample *s)
         s->torque_adc > UVMS_JOINT_ADC_VALID_MAX) {
         latch(c, JOINT_ERR_TORQUE_SENSOR_RANGE); /* the reading is not used */
         c->over_torque_samples = 0u;
+        c->have_torque = false; /* the next rate starts afresh: no difference across a gap */
+        c->torque_rate_nm_s = 0.0f;
         return;
     }
     t = ((float)s->torque_adc - c->cal.torque_offset_counts) * c->cal.torque_gain;
     c->sensed_torque_nm = t;
+    if (c->have_torque && finite_f(t)) {
+        /* Backward difference of two readings, filtered: the torque-rate term's r. */
+        c->torque_rate_nm_s = c->torque_rate_alpha * c->torque_rate_nm_s +
+                              (1.0f - c->torque_rate_alpha) * (t - c->last_torque_nm) /
+                                  UVMS_JOINT_TORQUE_LOOP_PERIOD_S;
+    }
+    c->last_torque_nm = t;
+    c->have_torque = finite_f(t);
     if (!finite_f(t) || t > c->cal.over_torque || t < -c->cal.over_torque) {
         if (++c->over_torque_samples >= JOINT_OVER_TORQUE_SAMPLES) {
             latch(c, JOINT_ERR_OVER_TORQUE);
@@ -306,7 +319,8 @@ static void control(joint_core *c)
     }
     e = t_ref - c->sensed_torque_nm;
     i_next = c->integrator + c->ki_t * e;
-    u = c->cal.pi_kp * e + i_next + c->emf_duty_per_rad_s * c->velocity_rad_s;
+    u = c->cal.pi_kp * e + i_next + c->emf_duty_per_rad_s * c->velocity_rad_s -
+        c->cal.torque_rate_gain * c->torque_rate_nm_s;
     if (lo < (float)-lim) {
         lo = (float)-lim;
     }

@@ -9,11 +9,16 @@
  *   sensors   T_s   = (adc - torque_offset_counts) * torque_gain                  (N m)
  *             d     = encoder count - last count (wrap-safe), dtheta = dir * d * 2 pi / cpr
  *             v     = a v + (1 - a) dtheta / T,  a = exp(-2 pi UVMS_JOINT_VELOCITY_FILTER_HZ T)
+ *             r     = a_r r + (1 - a_r) (T_s - T_s,prev) / T,
+ *                     a_r = exp(-2 pi UVMS_JOINT_TORQUE_RATE_FILTER_HZ T)   (0 until 2 readings)
  *   seal      F     = s Tc + (F - s Tc) exp(-sigma0 |dtheta| / Tc), s = sgn(dtheta)
  *                     (Dahl, alpha = 1, exact for any step: DESIGN.md 2.7), T_hat = F + b v
  *   loop      T_ref = T_cmd + T_hat          (the sensor sits before the seal)
  *             e     = T_ref - T_s
- *             u     = kp e + (I + ki T e) + beta (k_e N / V_count) v   (duty counts)
+ *             u     = kp e + (I + ki T e) + beta (k_e N / V_count) v - k_dt r   (duty counts)
+ *                     k_dt = torque_rate_gain: the torque-rate (D) term on the measurement,
+ *                     outside the integrator; it damps the arm's link-on-spring mode
+ *                     (50-67 Hz) that the coupled analysis finds unstable with PI alone
  *             duty  = clamp(u, last duty +- duty_slew, +-duty_limit), rounded
  *             the integrator takes I + ki T e unless the duty is limited (magnitude or slew)
  *             and e pushes it further into that limit: conditional integration, so the
@@ -106,13 +111,15 @@ extern "C" {
  *  tests/test_joint_firmware.py checks that the two agree: uvms_joint_config.h does not carry
  *  it yet). */
 #define JOINT_MOTOR_BACK_EMF_V_S_PER_RAD 0.0525f
-/** Default fraction beta of the back EMF N k_e w fed forward (docs in firmware/README.md).
- *  The winding's back EMF acts as a N^2 k_t^2 / R = 96 N m s/rad damper on a moving output;
- *  cancelling part of it speeds the torque loop up on a moving load. Full cancellation
- *  (beta = 1) is unstable on the test rig (the 20 Hz rate filter's lag turns the residue into
- *  negative damping); 0.7 keeps the rig's motor-load mode at damping 0.63 (1.96 Hz) where
- *  beta = 0 leaves it at 0.53 Hz. */
-#define JOINT_BACK_EMF_FEEDFORWARD_DEFAULT 0.7f
+/** Default fraction beta of the back EMF N k_e w fed forward (docs in firmware/README.md): 0,
+ *  off. The winding's back EMF acts as a N^2 k_t^2 / R = 96 N m s/rad damper on a moving output;
+ *  cancelling part of it speeds the torque loop up on the test rig (beta = 0.7 keeps the rig's
+ *  motor-load mode at damping 0.63, 1.96 Hz, where beta = 0 leaves it at 0.53 Hz; beta = 1 is
+ *  unstable there), but in the arm that damper is the only collocated one the heavy
+ *  vehicle-and-arm modes have: with beta = 0.7 their phase margin falls below the ideal-torque
+ *  loop's (10.8 deg against 12.5, validation/coupled_analysis.py; docs/joint.md). The images
+ *  run without it; tests and the bench switch it on through joint_core_options. */
+#define JOINT_BACK_EMF_FEEDFORWARD_DEFAULT 0.0f
 
 /** Module states (the values of JointHeartbeat.state). */
 typedef enum joint_state {
@@ -149,6 +156,7 @@ typedef struct joint_core {
     float ki_t;               /**< pi_ki * T */
     float dahl_decay_per_rad; /**< sigma0 / Tc (0 when Tc <= 0) */
     float emf_duty_per_rad_s; /**< beta k_e N / V_count (duty counts per rad/s) */
+    float torque_rate_alpha;  /**< a of the torque-rate filter */
     int32_t encoder_max_step; /**< largest |counts| per period that is motion */
     uint32_t timeout_periods; /**< command timeout in torque-loop periods */
     /* state machine */
@@ -168,6 +176,9 @@ typedef struct joint_core {
     float dahl_nm;            /**< Dahl state F */
     float seal_estimate_nm;   /**< T_hat of this period */
     float sensed_torque_nm;   /**< T_s of this period */
+    bool have_torque;         /**< sensed_torque_nm holds a reading (the rate needs two) */
+    float last_torque_nm;     /**< T_s of the previous period with a reading */
+    float torque_rate_nm_s;   /**< r: filtered backward difference of T_s (N m/s) */
     int32_t last_adc;
     /* loop */
     float integrator;         /**< I (duty counts) */
