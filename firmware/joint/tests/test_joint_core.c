@@ -99,6 +99,12 @@ static void test_unusable_calibrations_are_refused_and_inert(void)
     bad.pi_kp = NAN;
     FW_CHECK(!joint_core_init(&g_c, &bad, NULL));
     bad = *cal0();
+    bad.torque_rate_gain = -0.1f;
+    FW_CHECK(!joint_core_init(&g_c, &bad, NULL));
+    bad = *cal0();
+    bad.torque_rate_gain = INFINITY;
+    FW_CHECK(!joint_core_init(&g_c, &bad, NULL));
+    bad = *cal0();
     bad.over_torque = 0.0f;
     FW_CHECK(!joint_core_init(&g_c, &bad, NULL));
     o.back_emf_feedforward = 1.5f;
@@ -238,10 +244,14 @@ static void test_loop_drives_toward_the_reference_at_the_slew_rate(void)
 {
     int32_t d1, d2;
     start_enabled(cal0());
+    FW_CHECK(cal0()->pi_kp * 2.0f > 2.0f * (float)cal0()->duty_slew); /* two slew steps */
     d1 = drive(1);
-    FW_CHECK_EQ_INT(d1, cal0()->duty_slew); /* kp e = 48 > slew 32 */
+    FW_CHECK_EQ_INT(d1, cal0()->duty_slew);
     d2 = drive(1);
-    FW_CHECK(d2 > d1 && d2 - d1 <= cal0()->duty_slew);
+    FW_CHECK_EQ_INT(d2, 2 * cal0()->duty_slew);
+    FW_CHECK_NEAR(g_c.integrator, 0.0f, 0.0f); /* limited by the slew and e > 0: held */
+    d2 = drive(1);
+    FW_CHECK(d2 > 2 * cal0()->duty_slew && d2 <= 3 * cal0()->duty_slew);
     FW_CHECK(g_c.integrator > 0.0f);
 }
 
@@ -249,16 +259,20 @@ static void test_duty_limit_and_motor_direction(void)
 {
     const uvms_joint_calibration *w2 = joint_calibration(UVMS_JOINT_ENTRY_W2); /* motor -1 */
     joint_board_sample s;
-    int k;
+    int k, run = 0;
     int32_t hw = 0;
     start_enabled(w2);
-    for (k = 0; k < 3000; ++k) { /* kp e = 240 counts, the integrator adds 0.1 per period */
+    /* kp e = 420 counts, the integrator adds ki T e per period: at the limit within 1000
+     * periods; stop after 50 periods there (before the saturation error). */
+    for (k = 0; k < 3000 && run < 50; ++k) {
         s = at(0.0f, 0.0f);
         s.torque_adc += k & 1;
         (void)joint_core_command_torque(&g_c, 10.0f);
         hw = joint_core_step(&g_c, &s);
         FW_CHECK(hw >= -w2->duty_limit && hw <= w2->duty_limit);
+        run = g_c.saturated ? run + 1 : 0;
     }
+    FW_CHECK_EQ_INT(g_c.errors, 0);
     FW_CHECK_EQ_INT(g_c.duty, w2->duty_limit);
     FW_CHECK_EQ_INT(hw, -w2->duty_limit); /* mirrored phases: negative duty, + torque */
     FW_CHECK(g_c.saturated);
@@ -493,9 +507,10 @@ static void test_sustained_saturation(void)
         (void)joint_core_command_torque(&g_c, 10.0f);
         before = g_c.duty;
         first = joint_core_step(&g_c, &s);
-        if (g_c.errors == 0u && g_c.saturated) {
-            ++at_limit;
-        }
+        /* Consecutive periods at the limit (the one-count toggle moves the torque-rate term
+         * by a few counts, so the duty leaves the limit now and then while I catches up). */
+        at_limit = g_c.errors == 0u && g_c.saturated ? at_limit + 1u
+                   : (g_c.errors == 0u ? 0u : at_limit);
     }
     FW_CHECK_EQ_INT(g_c.errors, JOINT_ERR_SATURATION);
     FW_CHECK_EQ_INT(at_limit, JOINT_SATURATION_PERIODS);
@@ -687,12 +702,15 @@ static void test_non_finite_loop_output_never_reaches_the_pwm(void)
 static void test_feedforward_terms(void)
 {
     /* Moving output at constant rate, sensor exactly at the reference's torque part: the duty
-     * in the first period is kp (T_hat) + ki T T_hat + beta k_e N / V_count v. */
+     * in the first period is kp (T_hat) + ki T T_hat + beta k_e N / V_count v (beta 0.7, the
+     * bench's value; the images run with beta 0). The reading is constant: no torque rate. */
     joint_core_options o = joint_core_default_options();
     joint_board_sample s;
     const uvms_joint_calibration *k = cal0();
     int i;
     float v, t_hat, expect;
+    FW_CHECK_NEAR(o.back_emf_feedforward, 0.0f, 0.0f);
+    o.back_emf_feedforward = 0.7f;
     FW_CHECK(joint_core_init(&g_c, k, &o));
     s.torque_adc = 2061;
     s.hw_faults = 0u;
@@ -708,6 +726,7 @@ static void test_feedforward_terms(void)
     t_hat = g_c.dahl_nm + k->viscous_b * v;
     expect = k->pi_kp * t_hat + k->pi_ki * 1e-4f * t_hat +
              0.7f * 0.0525f * 100.0f / 0.005859375f * v;
+    FW_CHECK_NEAR(g_c.torque_rate_nm_s, 0.0f, 0.0f);
     FW_CHECK_NEAR(v, 2.0f * PI_F / 131072.0f / 1e-4f, 2e-3f);
     FW_CHECK_NEAR(g_c.emf_duty_per_rad_s, 0.7f * 896.0f, 1e-2f);
     /* The slew limit holds the first period at 32 counts: compare the unlimited value. */
@@ -725,6 +744,86 @@ static void test_feedforward_terms(void)
     (void)joint_core_command_torque(&g_c, g_c.sensed_torque_nm);
     s.encoder_count = i;
     FW_CHECK_EQ_INT(joint_core_step(&g_c, &s), 0);
+}
+
+/* The filtered backward difference r of the sensed torque, computed here from its definition
+ * (a_r = exp(-2 pi f_r T), r += (1 - a_r) (dT / T - r)) on a ramp of readings, and its term in
+ * the duty: -torque_rate_gain r, outside the integrator. */
+static void test_torque_rate_term(void)
+{
+    joint_core_options o = joint_core_default_options();
+    const uvms_joint_calibration *k = cal0();
+    joint_board_sample s;
+    const float T = 1e-4f;
+    const float a = expf(-2.0f * PI_F * 1000.0f * T);
+    float r = 0.0f, t_prev = 0.0f, t, integ, u_expect;
+    int i;
+    FW_CHECK_NEAR(UVMS_JOINT_TORQUE_RATE_FILTER_HZ, 1000.0f, 0.0f);
+    FW_CHECK(k->torque_rate_gain > 0.0f);
+    o.friction_compensation = false; /* encoder still: no seal term anyway */
+    FW_CHECK(joint_core_init(&g_c, k, &o));
+    FW_CHECK_NEAR(g_c.torque_rate_alpha, a, 1e-6f);
+    /* Disabled: r follows the readings (one count up every period: 97.9 N m/s). */
+    s.hw_faults = 0u;
+    s.encoder_count = 0;
+    for (i = 0; i < 40; ++i) {
+        s.torque_adc = 2000 + i;
+        (void)joint_core_step(&g_c, &s);
+        t = ((float)s.torque_adc - k->torque_offset_counts) * k->torque_gain;
+        if (i > 0) {
+            r = a * r + (1.0f - a) * (t - t_prev) / T;
+        }
+        t_prev = t;
+        FW_CHECK_NEAR(g_c.torque_rate_nm_s, r, 1e-3f * fabsf(r) + 1e-3f);
+    }
+    FW_CHECK_NEAR(r, k->torque_gain / T, 1e-3f * fabsf(k->torque_gain / T)); /* settled */
+    /* Enabled, the command equal to the reading's next value: e = 0, so the duty is the
+     * integrator (0) minus k_dt r, within the slew limit (6 counts at k_dt 0.15). */
+    FW_CHECK(joint_core_enable(&g_c, true));
+    s.torque_adc = 2040;
+    t = ((float)s.torque_adc - k->torque_offset_counts) * k->torque_gain;
+    r = a * r + (1.0f - a) * (t - t_prev) / T;
+    (void)joint_core_command_torque(&g_c, t);
+    (void)joint_core_step(&g_c, &s);
+    integ = g_c.integrator;
+    u_expect = -k->torque_rate_gain * r;
+    FW_CHECK_NEAR(integ, 0.0f, 1e-4f);
+    FW_CHECK(fabsf(u_expect) > 2.0f && fabsf(u_expect) < (float)k->duty_slew);
+    FW_CHECK(fabsf((float)g_c.duty - u_expect) <= 0.5f + 1e-3f); /* rounded to a count */
+    /* An out-of-range reading latches and restarts the difference: no spike after a clear. */
+    s.torque_adc = 0;
+    (void)joint_core_step(&g_c, &s);
+    FW_CHECK(g_c.errors & JOINT_ERR_TORQUE_SENSOR_RANGE);
+    FW_CHECK_NEAR(g_c.torque_rate_nm_s, 0.0f, 0.0f);
+    s.torque_adc = 2500;
+    (void)joint_core_step(&g_c, &s);
+    FW_CHECK_NEAR(g_c.torque_rate_nm_s, 0.0f, 0.0f);
+    s.torque_adc = 2501;
+    (void)joint_core_step(&g_c, &s);
+    FW_CHECK_NEAR(g_c.torque_rate_nm_s, (1.0f - a) * k->torque_gain / T, 1e-3f);
+}
+
+/* With torque_rate_gain 0 the loop is the PI alone: a changing reading with e held at 0 by
+ * the command gives no duty. */
+static void test_torque_rate_term_off(void)
+{
+    uvms_joint_calibration k = *cal0();
+    joint_board_sample s;
+    int i;
+    k.torque_rate_gain = 0.0f;
+    FW_CHECK(joint_core_init(&g_c, &k, NULL));
+    s.hw_faults = 0u;
+    s.encoder_count = 0;
+    s.torque_adc = 2000;
+    (void)joint_core_step(&g_c, &s);
+    FW_CHECK(joint_core_enable(&g_c, true));
+    for (i = 1; i < 20; ++i) {
+        s.torque_adc = 2000 + 3 * i;
+        (void)joint_core_command_torque(&g_c, ((float)s.torque_adc - k.torque_offset_counts) *
+                                                  k.torque_gain);
+        FW_CHECK_EQ_INT(joint_core_step(&g_c, &s), 0);
+    }
+    FW_CHECK(g_c.torque_rate_nm_s > 100.0f);
 }
 
 static const fw_test_case k_tests[] = {
@@ -753,6 +852,8 @@ static const fw_test_case k_tests[] = {
     FW_TEST(test_an_error_during_the_disable_ramp_does_not_slow_it),
     FW_TEST(test_non_finite_loop_output_never_reaches_the_pwm),
     FW_TEST(test_feedforward_terms),
+    FW_TEST(test_torque_rate_term),
+    FW_TEST(test_torque_rate_term_off),
 };
 
 int main(void)

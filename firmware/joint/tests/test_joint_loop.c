@@ -51,10 +51,11 @@ static void print_figure(const char *what, float v)
 
 static void test_locked_step_settles_without_steady_error(void)
 {
-    /* 2 N m on the locked output. The proportional part alone holds 72 % of it (loop gain
-     * kp x 0.107 N m/count = 2.6); the integrator's zero at ki / kp = 0.66 Hz removes the rest
+    /* 2 N m on the locked output. The proportional part alone holds 82 % of it (loop gain
+     * kp x 0.107 N m/count = 4.5); the integrator (ki chosen for the same slow pole as the PI-only
+     * design's, ki G0 / (1 + kp G0) = 2.9 1/s) removes the rest
      * with a 0.33 s time constant, so the error is below 2 % after 1 s. The fast part overshoots
-     * (the design's 2.6 dB resonance peak): the peak stays below 2.2 N m. The slew limit holds in
+     * (the design's resonance peak): the peak stays below 2.2 N m. The slew limit holds in
      * every period. */
     int k;
     int32_t last = 0;
@@ -82,7 +83,7 @@ static void test_anti_windup_recovers_without_overshoot(void)
     /* Conditional integration. Duty limit 32 counts (3.4 N m stall on the locked output): a
      * 10 N m command holds the duty at the limit for 90 ms (below the 100 ms of
      * JOINT_SATURATION_PERIODS), then 1.5 N m. A windup integrator would have gathered
-     * ki e t = 100 x 6.6 N m x 0.09 s = 59 counts, almost twice the limit, and held the duty at
+     * ki e t = 150 x 6.6 N m x 0.09 s = 89 counts, almost three times the limit, and held the duty at
      * the limit (the torque at 3.4 N m) for tens of ms after the command dropped. Here the
      * integrator holds while saturated, the duty leaves the limit in the first period, and the
      * torque never comes back above the new command by more than 2 % (the overshoot that windup
