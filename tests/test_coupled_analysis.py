@@ -4,9 +4,10 @@ validation/coupled_simulation.py; docs/joint.md "Coupling with the outer loop").
 The coupled model reduces to the ideal-torque loop of validation/linear_analysis.py with ideal
 joints and to joint_design's load condition for one module on an inertia; the margins are the
 closed form for a sampled PD on an inertia and agree with python-control; the output impedance
-is the back-EMF damper without the PI; the default design is unstable while the valve slides,
-the recommended one meets the stated margins; the nonlinear simulation follows the lifted
-linear model."""
+is the back-EMF damper without the PI; the PI-only design is unstable while the valve slides,
+the parameter file's (torque-rate term, K_D unchanged) is stable in every case and meets the
+stated margins in every nominal case; the nonlinear simulation follows the lifted linear
+model."""
 
 from __future__ import annotations
 
@@ -71,8 +72,8 @@ def test_ideal_joints_give_the_reference_loop(params, model, lin, arms):
 
 def test_one_module_on_an_inertia_is_joint_designs_load_case(params):
     """A module on a free inertia, outer loop open: the eigenvalues are joint_design's closed
-    PI loop of the sympy 'load' plant (output axis + load = the inertia), plus the firmware's
-    filter and delay states (1e-12)."""
+    loop (PI + torque-rate term, written separately) of the sympy 'load' plant (output axis +
+    load = the inertia), plus the firmware's rate-filter and encoder-delay states (1e-12)."""
     jm = params.joint_module
     m = 0.2
     fw = ca.JointFirmware.from_params(params, seal_feedforward=False)
@@ -80,10 +81,11 @@ def test_one_module_on_an_inertia_is_joint_designs_load_case(params):
         seals = ca.seal_model(params, ["W1"], case)
         fs = ca.fast_system(_inertia(m), jm, seals, fw)
         plant = jmod.discrete_plant(jm, "load", m - jm.output_inertia, seals.true[0])
-        Acl, _ = jd.closed_loop_matrices(plant, fw.pi_kp, fw.pi_ki)
+        assert fw.torque_derivative > 0.0
+        Acl, _ = jd.closed_loop_matrices(plant, fw.pi_kp, fw.pi_ki, fw.torque_derivative,
+                                         fw.torque_derivative_filter_hz)
         T = jm.torque_loop.period
-        extra = [math.exp(-2 * math.pi * fw.velocity_filter_hz * T), 0.0, 0.0,
-                 math.exp(-2 * math.pi * fw.torque_derivative_filter_hz * T)]
+        extra = [math.exp(-2 * math.pi * fw.velocity_filter_hz * T), 0.0]
         ref = np.concatenate([np.linalg.eigvals(Acl), extra])
         assert np.allclose(np.sort_complex(np.linalg.eigvals(fs.A)), np.sort_complex(ref),
                            rtol=0, atol=1e-12), case
@@ -129,16 +131,16 @@ def test_output_impedance_is_the_back_emf_damper(params):
     damper = (jm.gear.ratio**2 * jm.motor.torque_constant**2 / jm.motor.terminal_resistance
               + jm.gear.ratio**2 * jm.motor.viscous_friction + b_true)
     assert Z.real == pytest.approx(damper, rel=1e-3)
-    # With the PI, at a frequency well below ki/kp (4 rad/s = 0.7 Hz):
+    # With the PI, at a frequency well below ki/kp (3.6 rad/s = 0.57 Hz):
     Z = ca.output_impedance(params, ca.JointFirmware.from_params(params), np.array([1e-4]))[0]
     assert Z.real == pytest.approx(b_true - b_hat, rel=0.05)
 
 
-def test_default_design_is_unstable_while_the_valve_slides(params, arms):
-    """The finding: with K_P 300, K_D 20 and the file's firmware the loop at the start of the
+def test_pi_only_design_is_unstable_while_the_valve_slides(params, arms):
+    """The finding: with K_P 300, K_D 20 and the PI 24/100 alone the loop at the start of the
     task diverges when valve and seals slide, at the light mode against the joint stiffness
     (50-60 Hz); it is stable with the valve sticking."""
-    fw = ca.JointFirmware.from_params(params)
+    fw = ca.JointFirmware.from_params(params, **dict(ca.PI_ONLY))
     nominal = ca.hardware_variants(params.joint_module, nominal_only=True)
     start = [a for a in arms if a.q_v_deg == pytest.approx(45.0)]
     cases = ca.lifted_cases(params, start, fw, nominal, ("slide",))
@@ -150,21 +152,52 @@ def test_default_design_is_unstable_while_the_valve_slides(params, arms):
     assert by_valve["stick"].spectral_radius < 1.0
 
 
-def test_recommended_design_meets_the_stated_margins(params, arms):
-    """The recommended design holds the requirement (every mode's phase margin >= 45 deg or
-    the ideal loop's own, gain margin >= 6 dB, stable) at the start, middle and end of the task,
-    both valve and seal cases, on the nominal module and the worst variant found by the full
-    analysis (``python -m validation.coupled_analysis``)."""
-    d = ca.RECOMMENDED
-    fw = d.joint_firmware(params)
-    variants = [v for v in ca.hardware_variants(params.joint_module)
-                if v.name in ("nominal", ca.RECOMMENDED_WORST_VARIANT)]
-    assert len(variants) == 2
-    res = ca.analyse(params, ca.lifted_cases(params, arms, fw, variants), d.kp, d.kd, fw, 1500)
+@pytest.fixture(scope="module")
+def all_arms(model, lin):
+    """The 7 task points of the full analysis, both valve cases, both controller modes."""
+    return ca.arm_points(model, 7, ca.VALVE_CASES, ca.MODES, lin=lin)
+
+
+def test_file_design_meets_the_requirement_in_every_nominal_case(params, all_arms):
+    """The parameter file's firmware (PI + torque-rate term) with the file's outer gains
+    (K_P 300, K_D 20, unchanged): every one of the 56 nominal cases (7 points x valve x seal
+    x mode) stable, every mode's phase margin >= 45 deg or the ideal loop's own, gain margin
+    >= 6 dB."""
+    fw = ca.JointFirmware.from_params(params)
+    assert fw.torque_derivative > 0.0
+    nominal = ca.hardware_variants(params.joint_module, nominal_only=True)
+    res = ca.coupled_margins(params, firmware=fw, arms=all_arms, variants=nominal)
+    assert len(res.results) == 56
+    assert res.unstable_count == 0
     assert res.requirement_failures() == []
+    assert res.worst("gain_margin_db")[0] >= ca.MIN_GAIN_MARGIN_DB
     for ll in ca.locked_loops(params.joint_module, fw):
         assert ll.bandwidth_hz >= jd.MIN_BANDWIDTH_HZ, ll.variant
         assert ll.margins.phase_margin_deg >= jd.VARIANT_MIN_PHASE_MARGIN_DEG, ll.variant
+
+
+def test_file_design_is_stable_on_every_hardware_variant(params, arms):
+    """Start, middle and end of the task, every variant: stable. On the soft gear (0.7 x K1)
+    the gain margin of the light mode is 5.2-5.4 dB, below the 6 dB that the nominal cases
+    meet (docs/joint.md states it); every other margin holds."""
+    fw = ca.JointFirmware.from_params(params)
+    res = ca.coupled_margins(params, firmware=fw, arms=arms, n_freq=1500)
+    assert res.unstable_count == 0
+    fails = res.requirement_failures()
+    assert all(ca.WORST_VARIANT.split(",")[0] in f and "mode 0 gain margin" in f for f in fails)
+    assert res.worst("gain_margin_db")[0] >= 5.0
+
+
+def test_analysis_models_the_images_back_emf_default(params):
+    """The coupled analysis's firmware is the image's: beta from joint_core.h."""
+    import re
+    from pathlib import Path
+
+    header = (Path(__file__).resolve().parent.parent / "firmware" / "joint" / "include" / "joint"
+              / "joint_core.h").read_text()
+    m = re.search(r"#define JOINT_BACK_EMF_FEEDFORWARD_DEFAULT ([0-9.]+)f", header)
+    assert m
+    assert ca.JointFirmware.from_params(params).back_emf_feedforward == float(m.group(1))
 
 
 def test_command_delay_takes_phase_at_the_crossover():
@@ -195,7 +228,7 @@ def test_nonlinear_simulation_follows_the_lifted_linear_model(params, model, lin
     matches the lifted linear model within 1e-3 of the motion over 40 ms."""
     from validation import coupled_simulation as cs
 
-    fw = ca.JointFirmware.from_params(params, torque_derivative=0.05)
+    fw = ca.JointFirmware.from_params(params)
     q_star = task_points(model, 3)[1]
     kp, kd = params.controller.kp, params.controller.kd
     r = cs.CoupledClosedLoop(model).run(kp, kd, fw, 0.04, cs.LINEAR_OPTIONS, hold_at=q_star,
@@ -226,18 +259,26 @@ def test_nonlinear_simulation_follows_the_lifted_linear_model(params, model, lin
 
 
 def test_loop_response_methods_agree(params, arms):
-    """The fast eigen-decomposition (checked) and the Schur back-substitution give the same
-    loop of a coupled case (1e-6 relative), and the Schur form handles the defective sampled
-    double integrator that the eigen-decomposition gets wrong."""
+    """The analysis's method ("auto": eigen-decomposition, checked) equals a direct solve of
+    (zI - As) x = Bs at every frequency of a coupled case (1e-6 relative). The Schur
+    back-substitution, the fallback, is within 1e-4 there (measured 4.3e-5 at 0.01 Hz with the
+    torque-rate term's dead-beat states: As has a condition number ~1e43), and it handles the
+    defective sampled double integrator that the eigen-decomposition gets wrong."""
     fw = ca.JointFirmware.from_params(params)
     case = ca.lifted_cases(params, arms[:1], fw, ca.hardware_variants(params.joint_module, True),
                            ("slide",))[0]
     gain = np.hstack([np.diag(params.controller.kp), np.diag(params.controller.kd)])
     w = ca.frequencies(T_OUT, 400)
+    z = np.exp(1j * w * T_OUT)
+    right = case.Bs @ case.arm.distribution
+    x = np.linalg.solve(z[:, None, None] * np.eye(case.As.shape[0])[None] - case.As[None],
+                        right[None])
+    direct = gain @ x[:, :case.n_arm, :]
     La = ca.loop_response(case.As, case.Bs, case.n_arm, gain, case.arm.distribution, T_OUT, w)
     Ls = ca.loop_response(case.As, case.Bs, case.n_arm, gain, case.arm.distribution, T_OUT, w,
                           "schur")
-    assert np.max(np.abs(La - Ls)) <= 1e-6 * np.max(np.abs(Ls))
+    assert np.max(np.abs(La - direct)) <= 1e-6 * np.max(np.abs(direct))
+    assert np.max(np.abs(Ls - direct)) <= 1e-4 * np.max(np.abs(direct))
     fs = ca.ideal_fast_system(_inertia(0.064), 1e-4)
     As, Bs = ca.lift(fs, 20)
     k = np.array([[300.0, 20.0]])

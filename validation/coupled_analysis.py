@@ -91,15 +91,19 @@ class JointFirmware:
 
     @staticmethod
     def from_params(params: UVMSParams, **changes: object) -> JointFirmware:
-        """The firmware as the parameter file configures it (every module has the same PI
-        gains; the loader does not require that, so it is checked here)."""
+        """The firmware as the parameter file configures it (every module has the same loop
+        gains; the loader does not require that, so it is checked here). The back-EMF
+        feed-forward is the images' default, beta = 0 (JOINT_BACK_EMF_FEEDFORWARD_DEFAULT in
+        firmware/joint/include/joint/joint_core.h; a test checks that the two agree)."""
         jm = params.joint_module
-        gains = {(c.pi_kp, c.pi_ki) for c in jm.joints}
+        gains = {(c.pi_kp, c.pi_ki, c.torque_rate_gain) for c in jm.joints}
         if len(gains) != 1:
-            raise ValueError(f"joint modules have different PI gains {sorted(gains)}: "
+            raise ValueError(f"joint modules have different loop gains {sorted(gains)}: "
                              "the coupled analysis assumes one design")
-        kp, ki = gains.pop()
-        fw = JointFirmware(kp, ki, velocity_filter_hz=jm.torque_loop.velocity_filter_hz)
+        kp, ki, kdt = gains.pop()
+        fw = JointFirmware(kp, ki, velocity_filter_hz=jm.torque_loop.velocity_filter_hz,
+                           torque_derivative=kdt,
+                           torque_derivative_filter_hz=jm.torque_loop.torque_rate_filter_hz)
         return dataclasses.replace(fw, **changes)  # type: ignore[arg-type]
 
 
@@ -842,37 +846,40 @@ def format_analysis(a: CoupledAnalysis, label: str) -> str:
     return "\n".join(lines)
 
 
-# The design this analysis recommends (docs/joint.md, "Coupling with the outer loop"): the
-# torque-rate term damps the link's mode against the joint stiffness, the PI's kp rises to
-# keep the locked torque bandwidth >= 30 Hz on every variant, and K_D comes down so the outer
-# loop does not push that mode. Gains of the outer loop are runtime inputs; the firmware
-# values belong to the parameter file's [[joint_module.joints]] (the lead's change).
-RECOMMENDED = Design("recommended", 300.0, 10.0,
-                     (("pi_kp", 30.0), ("pi_ki", 100.0), ("torque_derivative", 0.05),
-                      ("torque_derivative_filter_hz", 1000.0)))
-RECOMMENDED_WORST_VARIANT = "gear 0.7 x K1, winding cold"
+# The design before the torque-rate term (PI 24/100 alone, the outer gains of the file): the
+# finding of docs/joint.md, unstable while the valve slides.
+PI_ONLY = (("pi_kp", 24.0), ("pi_ki", 100.0), ("torque_derivative", 0.0))
+# The hardware variant where the file's design keeps the least gain margin (soft gear): the
+# full analysis (``python -m validation.coupled_analysis``) finds it.
+WORST_VARIANT = "gear 0.7 x K1, winding cold"
 
-# The alternatives the printout compares (nominal hardware, every point, both modes).
+# The alternatives the printout compares (nominal hardware, every point, both modes); the
+# outer gains are K_P 300 / K_D 20 (the file's) unless named.
 OPTIONS = (
-    Design("file's firmware, K_D 20 (default)", 300.0, 20.0),
-    Design("(a) K_D 8", 300.0, 8.0),
-    Design("(a) K_D 5", 300.0, 5.0),
-    Design("(a) K_P, K_D x 0.137 (joint_design's 5x rule)", 41.1, 2.74),
-    Design("(a) the same, seal ff off", 41.1, 2.74, (("seal_feedforward", False),)),
-    Design("(b) back-EMF ff, 20 Hz rate filter", 300.0, 20.0, (("back_emf_feedforward", 1.0),)),
-    Design("(b) back-EMF ff, 20 Hz rate filter, K_D 8", 300.0, 8.0,
-           (("back_emf_feedforward", 1.0),)),
-    Design("(b) back-EMF ff, 100 Hz rate filter", 300.0, 20.0,
-           (("back_emf_feedforward", 1.0), ("velocity_filter_hz", 100.0))),
-    Design("(c) seal ff off", 300.0, 20.0, (("seal_feedforward", False),)),
-    Design("(c) seal ff off, K_D 8", 300.0, 8.0, (("seal_feedforward", False),)),
-    Design("(d) torque-rate 0.05", 300.0, 20.0, (("torque_derivative", 0.05),)),
-    Design("(d) torque-rate 0.1", 300.0, 20.0, (("torque_derivative", 0.1),)),
-    Design("(d) PI 30/100 + torque-rate 0.05", 300.0, 20.0,
-           (("pi_kp", 30.0), ("torque_derivative", 0.05))),
-    Design("(d) PI 30/100 + torque-rate 0.05, K_D 12", 300.0, 12.0,
-           (("pi_kp", 30.0), ("torque_derivative", 0.05))),
-    RECOMMENDED,
+    Design("PI 24/100 alone (before the torque-rate term)", 300.0, 20.0, PI_ONLY),
+    Design("(a) PI alone, K_D 8", 300.0, 8.0, PI_ONLY),
+    Design("(a) PI alone, K_D 5", 300.0, 5.0, PI_ONLY),
+    Design("(a) PI alone, K_P, K_D x 0.137 (the 5x rule)", 41.1, 2.74, PI_ONLY),
+    Design("(b) PI alone + back-EMF ff, 20 Hz rate filter", 300.0, 20.0,
+           (*PI_ONLY, ("back_emf_feedforward", 1.0))),
+    Design("(b) PI alone + back-EMF ff, 100 Hz rate filter", 300.0, 20.0,
+           (*PI_ONLY, ("back_emf_feedforward", 1.0), ("velocity_filter_hz", 100.0))),
+    Design("(b) file's + back-EMF ff 0.7 (the bench's beta)", 300.0, 20.0,
+           (("back_emf_feedforward", 0.7),)),
+    Design("(c) PI alone, seal ff off", 300.0, 20.0, (*PI_ONLY, ("seal_feedforward", False))),
+    Design("(d) PI 24/100 + torque-rate 0.05", 300.0, 20.0,
+           (("pi_kp", 24.0), ("pi_ki", 100.0), ("torque_derivative", 0.05))),
+    Design("(d) PI 30/100 + torque-rate 0.05 (earlier proposal)", 300.0, 20.0,
+           (("pi_kp", 30.0), ("pi_ki", 100.0), ("torque_derivative", 0.05))),
+    Design("(d) the same, K_D 10", 300.0, 10.0,
+           (("pi_kp", 30.0), ("pi_ki", 100.0), ("torque_derivative", 0.05))),
+    Design("(d) PI 30/100 + torque-rate 0.1", 300.0, 20.0,
+           (("pi_kp", 30.0), ("pi_ki", 100.0), ("torque_derivative", 0.1))),
+    Design("file's: PI 42/150 + torque-rate 0.15", 300.0, 20.0),
+    Design("(d) PI 45/160 + torque-rate 0.15", 300.0, 20.0,
+           (("pi_kp", 45.0), ("pi_ki", 160.0))),
+    Design("(d) PI 48/170 + torque-rate 0.2", 300.0, 20.0,
+           (("pi_kp", 48.0), ("pi_ki", 170.0), ("torque_derivative", 0.2))),
 )
 IMPEDANCE_HZ = (0.01, 0.1, 1.0, 10.0, 30.0, 57.0, 100.0)
 DELAY_PERIODS = 10  # torque-loop periods of command latency for the sensitivity line (1 ms)
@@ -917,8 +924,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"{args.points} task points x valve {'/'.join(VALVE_CASES)} x seal "
           f"{'/'.join(SEAL_CASES)} x {'/'.join(MODES)}; vehicle thrusters ideal\n")
     default = Design("default", float(params.controller.kp[0]), float(params.controller.kd[0]))
-    for d, label in ((default, "default design (parameter file)"),
-                     (RECOMMENDED, "recommended design")):
+    before = Design("before", default.kp, default.kd, PI_ONLY)
+    for d, label in ((default, "the parameter file's design"),
+                     (before, "PI 24/100 alone (before the torque-rate term)")):
         fw = d.joint_firmware(params)
         a = coupled_margins(params, d.kp, d.kd, fw, arms=arms)
         print(format_analysis(a, f"{label}, every hardware variant"))
@@ -937,9 +945,9 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"{'met' if not fails else f'fails {fails}x'}")
     print()
     print(format_impedance(params, [("file's firmware", JointFirmware.from_params(params)),
-                                    ("back-EMF ff", JointFirmware.from_params(
-                                        params, back_emf_feedforward=1.0)),
-                                    ("recommended", RECOMMENDED.joint_firmware(params))]))
+                                    ("PI 24/100 alone", before.joint_firmware(params)),
+                                    ("PI alone + back-EMF ff", JointFirmware.from_params(
+                                        params, **dict(PI_ONLY), back_emf_feedforward=1.0))]))
     return 0
 
 

@@ -417,29 +417,31 @@ def main(argv: list[str] | None = None) -> int:
     from modeling.model import build_model
     from modeling.params import load_params
 
-    from .coupled_analysis import RECOMMENDED, Design
+    from .coupled_analysis import PI_ONLY, Design
 
     ap = argparse.ArgumentParser(prog="python -m validation.coupled_simulation",
                                  description="Nonlinear valve task with the joint modules in "
                                              "the loop against the ideal-torque loop.")
     ap.add_argument("--params", default=None)
     ap.add_argument("--duration", type=float, default=3.0, help="seconds of the task (3)")
-    ap.add_argument("--no-tracking", action="store_true",
-                    help="skip the 30 s ideal-torque runs that price the K_D change")
+    ap.add_argument("--tracking", action="store_true",
+                    help="also the 30 s ideal-torque runs at K_D 20 and 10 (what a K_D change "
+                         "would cost; the file's design keeps K_D)")
     args = ap.parse_args(argv)
     params = load_params(args.params)
     model = build_model(params, check=False)
     loop = CoupledClosedLoop(model)
     default = Design("default", float(params.controller.kp[0]), float(params.controller.kd[0]))
-    for d, label in ((default, "default design"), (RECOMMENDED, "recommended design")):
+    before = Design("before", default.kp, default.kd, PI_ONLY)
+    for d, label in ((default, "the parameter file's design"),
+                     (before, "PI 24/100 alone (before the torque-rate term)")):
         c = compare(model, d.kp, d.kd, d.joint_firmware(params), args.duration,
                     f"{label}: K_P {d.kp:g}, K_D {d.kd:g}", loop)
         print(format_comparison(c))
-    if not args.no_tracking:
+    if args.tracking:
         print("ideal torques, whole valve turn (cost of the outer gains):")
-        for kd, rms, mx, mj in tracking_cost(model, RECOMMENDED.kp, (default.kd,
-                                                                     RECOMMENDED.kd)):
-            print(f"  K_P {RECOMMENDED.kp:g}, K_D {kd:g}: valve error RMS {rms:.3f} deg, max "
+        for kd, rms, mx, mj in tracking_cost(model, default.kp, (default.kd, 10.0)):
+            print(f"  K_P {default.kp:g}, K_D {kd:g}: valve error RMS {rms:.3f} deg, max "
                   f"{mx:.3f} deg; max joint error {mj:.3f} deg")
     return 0
 

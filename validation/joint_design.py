@@ -4,22 +4,37 @@ The loop the firmware runs, every torque-loop period T (``joint_module.torque_lo
 
     e_k = T_ref_k - T_sensed_k
     I_k = I_{k-1} + ki T e_k                       (integrator, duty counts)
-    duty_k = kp e_k + I_k                          (duty counts; limits and slew: firmware)
+    r_k = a r_{k-1} + (1 - a) (T_sensed_k - T_sensed_{k-1}) / T   (torque rate, filtered)
+    duty_k = kp e_k + I_k - k_dt r_k               (duty counts; limits and slew: firmware)
 
 and duty_k acts during period k + 1 (the PWM register's delay, part of
 ``modeling.joint_module.discrete_plant``). T_ref is the torque command plus the seal-friction
 feed-forward (the sensor sits before the seal, so it must read command + friction for the
 output to get the command).
 
-Design: the gains (kp, ki) that give the widest worst-case closed-loop torque bandwidth of the
+Design, in two steps (``design``):
+
+1. PI alone (``design_gains``): the gains (kp, ki) that give the widest worst-case closed-loop
+   torque bandwidth of the
 module with its output locked (the design condition: output held by a fixture, so the seal
 does not move), subject to phase margin >= 45 deg and gain margin >= 6 dB on the nominal plant and
 >= 35 deg / 10 dB on every locked variant of the hardware: gear stiffness 0.7 x K1, K1 and K3,
 winding resistance cold and hot (+10 %: bridge, wiring and a warm winding). The bandwidth
 maximised is the smallest over the variants (the -3 dB point of a loop whose proportional part
 alone tracks only ~65 % moves by a decade for a small change of the plant, so the worst case is
-the figure that holds). Gains are rounded to the steps below; the parameter file must hold
-exactly the result (a test checks it).
+the figure that holds). Gains are rounded to the steps below.
+2. The torque-rate term (``design_torque_rate``): with PI alone the arm's link-on-spring mode
+   (50-67 Hz, validation/coupled_analysis.py) is unstable with the outer PD loop. k_dt is the
+   smallest on a 0.05 grid, and kp the largest on a 3-count grid from the PI-only kp up, for
+   which (i) the locked-output rules of step 1 hold and the -3 dB bandwidth is >= 30 Hz on
+   every variant, and (ii) the coupled loop with the file's outer gains meets the coupled
+   analysis's requirement on the nominal hardware (every case stable, phase margin >= 45 deg
+   or the ideal loop's, gain margin >= 6 dB). Smallest k_dt: the term differentiates sensor
+   noise; largest kp: bandwidth. ki keeps the PI-only design's integrator pole
+   ki G0 / (1 + kp G0) (G0 the locked DC gain), rounded: the same settling of the last
+   percent, not more phase lag on the heavy arm modes.
+
+The parameter file must hold exactly the result (a test checks it).
 
 The coupled cases are evaluated with the same gains and reported (they must be stable, their
 margins are not design constraints): the SIL test rig, and the output free on the bench (output
@@ -61,6 +76,10 @@ HOT_RESISTANCE = 1.10
 SOFT_GEAR = 0.7  # flexspline stiffness 30 % below the catalogue K1
 KP_STEP = 0.5  # duty counts per N m
 KI_STEP = 10.0  # duty counts per N m s
+KDT_STEP = 0.05  # duty counts per N m/s
+KDT_MAX = 0.3  # 3 x the ADC noise of 0.1 (docs/joint.md): beyond it noise, not damping, rules
+KP_SEARCH_STEP = 3.0  # duty counts per N m, the torque-rate design's kp grid
+KP_SEARCH_MAX = 80.0
 N_FREQ = 1500
 TASK_POINTS = 7
 
@@ -90,6 +109,34 @@ def pi_response(kp: np.ndarray | float, ki: np.ndarray | float, T: float,
     return np.asarray(kp)[..., None] + np.asarray(ki)[..., None] * T * z / (z - 1.0)
 
 
+def torque_rate_response(T: float, filter_hz: float, w: np.ndarray) -> np.ndarray:
+    """r / T_sensed: backward difference, first-order filtered, (1 - a)(1 - z^-1) / (T (1 - a
+    z^-1)) with a = exp(-2 pi filter_hz T)."""
+    z = np.exp(1j * w * T)
+    a = math.exp(-2.0 * math.pi * filter_hz * T)
+    return (1.0 - a) * (1.0 - 1.0 / z) / T / (1.0 - a / z)
+
+
+@dataclass(frozen=True)
+class TorqueLoop:
+    """The firmware's torque-loop law: PI on the error, torque-rate term on the measurement."""
+
+    kp: float
+    ki: float
+    kdt: float = 0.0
+    filter_hz: float = 1000.0
+
+    def feedback(self, T: float, w: np.ndarray) -> np.ndarray:
+        """Duty per N m of sensed torque (with the sign of -u): PI + k_dt R; the loop broken
+        at the sensor is this times the plant."""
+        return pi_response(self.kp, self.ki, T, w) + self.kdt * torque_rate_response(
+            T, self.filter_hz, w)
+
+    def tracking(self, P: np.ndarray, T: float, w: np.ndarray) -> np.ndarray:
+        """T_ref -> T_sensed: PI P / (1 + L) (the rate term sees the measurement only)."""
+        return pi_response(self.kp, self.ki, T, w) * P / (1.0 + self.feedback(T, w) * P)
+
+
 def duty_to_sensed(plant: jmod.DiscretePlant) -> tuple[np.ndarray, ...]:
     """The SISO part duty -> sensed torque of a discrete plant (A, B, C, D)."""
     return plant.A, plant.B[:, :1], plant.C[:1], plant.D[:1, :1]
@@ -97,7 +144,7 @@ def duty_to_sensed(plant: jmod.DiscretePlant) -> tuple[np.ndarray, ...]:
 
 @dataclass(frozen=True)
 class Margins:
-    phase_margin_deg: float  # smallest over all gain crossovers
+    phase_margin_deg: float  # smallest angular distance from -1 over all gain crossovers
     gain_margin_db: float  # smallest over all phase crossovers (inf: none)
     crossover_hz: float  # gain crossover of the smallest phase margin
     phase_crossover_hz: float  # frequency of the smallest gain margin (nan: none)
@@ -120,7 +167,10 @@ def _margins_batch(L: np.ndarray, w: np.ndarray) -> list[Margins]:
             a = (math.log(mag[k])) / (math.log(mag[k]) - math.log(mag[k + 1]))
             val = row[k] + a * (row[k + 1] - row[k])
             ph = math.degrees(math.atan2(val.imag, val.real))  # (-180, 180]
-            pms.append(180.0 + ph if ph <= 0.0 else ph - 180.0)
+            # Angular distance from -1 (python-control's remainder(ph, 360) - 180 for a phase
+            # in (-180, 0]; a crossover with phase lead, which the torque-rate term gives on a
+            # moving output, is 180 - ph away from -1, not ph - 180 < 0).
+            pms.append(180.0 - abs(ph))
             fcs.append(float(f[k] + a * (f[k + 1] - f[k])))
         im = row.imag
         jdx = np.nonzero((np.sign(im[:-1]) != np.sign(im[1:])) & (row.real[:-1] < 0))[0]
@@ -151,32 +201,51 @@ def bandwidth_hz(L: np.ndarray, w: np.ndarray) -> tuple[float, float]:
     return float((w[k - 1] + a * (w[k] - w[k - 1])) / (2 * np.pi)), peak
 
 
+def closed_loop_bandwidth_hz(Tr: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """(-3 dB bandwidth in Hz, peak in dB) of a closed-loop response Tr."""
+    return bandwidth_hz(Tr / (1.0 - Tr), w)
+
+
 # --------------------------------------------------------------------------- closed loop
 
 
-def closed_loop_matrices(plant: jmod.DiscretePlant, kp: float, ki: float
-                         ) -> tuple[np.ndarray, np.ndarray]:
-    """(Acl, Bcl) of plant + PI, state [x_plant; I_{k-1}], input the torque reference, the
-    other plant inputs zero. Outputs are the plant's (C padded with a zero column)."""
+def closed_loop_matrices(plant: jmod.DiscretePlant, kp: float, ki: float, kdt: float = 0.0,
+                         filter_hz: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
+    """(Acl, Bcl) of plant + torque loop, state [x_plant; I_{k-1}] (+ [r_{k-1}; y_{k-1}] with
+    the torque-rate term), input the torque reference, the other plant inputs zero. Outputs
+    are the plant's (C padded with zero columns)."""
     A, Bd, Cs = plant.A, plant.B[:, :1], plant.C[:1]
     n = A.shape[0]
     g = kp + ki * plant.T
-    Acl = np.zeros((n + 1, n + 1))
+    m = n + (3 if kdt else 1)
+    Acl = np.zeros((m, m))
     Acl[:n, :n] = A - g * Bd @ Cs
-    Acl[:n, n:] = Bd
+    Acl[:n, n:n + 1] = Bd
     Acl[n, :n] = -ki * plant.T * Cs
     Acl[n, n] = 1.0
-    Bcl = np.zeros((n + 1, 1))
+    if kdt:
+        a = math.exp(-2.0 * math.pi * filter_hz * plant.T)
+        c = (1.0 - a) / plant.T
+        # r_k = a r_{k-1} + c (C x_k - y_{k-1}); u_k gets -kdt r_k; y_k = C x_k.
+        Acl[:n, :n] -= kdt * c * Bd @ Cs
+        Acl[:n, n + 1:n + 2] = -kdt * a * Bd
+        Acl[:n, n + 2:n + 3] = kdt * c * Bd
+        Acl[n + 1, :n] = c * Cs
+        Acl[n + 1, n + 1] = a
+        Acl[n + 1, n + 2] = -c
+        Acl[n + 2, :n] = Cs
+    Bcl = np.zeros((m, 1))
     Bcl[:n] = g * Bd
     Bcl[n, 0] = ki * plant.T
     return Acl, Bcl
 
 
-def spectral_radius(plant: jmod.DiscretePlant, kp: float, ki: float) -> float:
+def spectral_radius(plant: jmod.DiscretePlant, kp: float, ki: float, kdt: float = 0.0,
+                    filter_hz: float = 1000.0) -> float:
     """Largest closed-loop eigenvalue modulus. Without a spring to ground the whole module may
     turn as one body (every angle shifted alike): that eigenvalue 1 belongs to no torque and
     is left out."""
-    Acl, _ = closed_loop_matrices(plant, kp, ki)
+    Acl, _ = closed_loop_matrices(plant, kp, ki, kdt, filter_hz)
     if plant.condition != "locked":
         # Angles relative to the output's: z = S x with q_m - q_o, q_f - q_o in place of q_m,
         # q_f. Without a spring to ground nothing depends on q_o itself: drop it.
@@ -342,15 +411,18 @@ class CaseResult:
     spectral_radius: float
 
 
-def evaluate(cases: Sequence[Case], kp: float, ki: float) -> list[CaseResult]:
+def evaluate(cases: Sequence[Case], kp: float, ki: float, kdt: float = 0.0,
+             filter_hz: float = 1000.0) -> list[CaseResult]:
+    loop = TorqueLoop(kp, ki, kdt, filter_hz)
     out = []
     for c in cases:
-        w = frequencies(c.plant.T)
-        L = pi_response(kp, ki, c.plant.T, w) * discrete_response(*duty_to_sensed(c.plant),
-                                                                  c.plant.T, w)
-        bw, peak = bandwidth_hz(L, w)
+        T = c.plant.T
+        w = frequencies(T)
+        P = discrete_response(*duty_to_sensed(c.plant), T, w)
+        L = loop.feedback(T, w) * P
+        bw, peak = closed_loop_bandwidth_hz(loop.tracking(P, T, w), w)
         out.append(CaseResult(c.name, margins(L, w), bw, peak,
-                              spectral_radius(c.plant, kp, ki)))
+                              spectral_radius(c.plant, kp, ki, kdt, filter_hz)))
     return out
 
 
@@ -399,6 +471,69 @@ def design_gains(cases: Sequence[Case]) -> tuple[float, float]:
     return float(A.ravel()[k2]), float(B.ravel()[k2])
 
 
+def locked_dc_gain(params: UVMSParams) -> float:
+    """Sensed torque per duty count at DC, output locked (nominal plant)."""
+    plant = jmod.discrete_plant(params.joint_module, "locked")
+    A, B, C, D = duty_to_sensed(plant)
+    return float((C @ np.linalg.solve(np.eye(A.shape[0]) - A, B) + D).ravel()[0])
+
+
+def ki_for_kp(kp: float, kp0: float, ki0: float, g0: float) -> float:
+    """ki with the integrator's closed-loop pole ki G0 / (1 + kp G0) of (kp0, ki0), rounded."""
+    return float(round(ki0 * (1.0 + kp * g0) / (1.0 + kp0 * g0) / KI_STEP) * KI_STEP)
+
+
+@dataclass
+class TorqueRateStep:
+    """One candidate of ``design_torque_rate`` and why it was taken or not."""
+
+    kdt: float
+    kp: float
+    ki: float
+    locked_ok: bool  # step-1 margins and >= 30 Hz on every locked variant
+    coupled_failures: int | None  # None: not evaluated (locked rules failed first)
+
+
+def design_torque_rate(params: UVMSParams, cases: Sequence[Case], kp0: float, ki0: float,
+                       model=None) -> tuple[float, float, float, list[TorqueRateStep]]:
+    """(kp, ki, k_dt) by the rule of the module docstring (step 2), and the candidates
+    tried. Raises RuntimeError if no k_dt up to KDT_MAX works."""
+    from modeling.model import build_model
+
+    from .coupled_analysis import (MODES, VALVE_CASES, JointFirmware, arm_points,
+                                   coupled_margins, hardware_variants)
+
+    model = model if model is not None else build_model(params, check=False)
+    arms = arm_points(model, TASK_POINTS, VALVE_CASES, MODES)
+    nominal = hardware_variants(params.joint_module, nominal_only=True)
+    jm = params.joint_module
+    fr = jm.torque_loop.torque_rate_filter_hz
+    g0 = locked_dc_gain(params)
+    tried: list[TorqueRateStep] = []
+    n_kdt = round(KDT_MAX / KDT_STEP)
+    for i in range(1, n_kdt + 1):
+        kdt = round(i * KDT_STEP, 10)
+        kps = np.arange(kp0, KP_SEARCH_MAX + 1e-9, KP_SEARCH_STEP)[::-1]
+        for kp in (float(k) for k in kps):
+            ki = ki_for_kp(kp, kp0, ki0, g0)
+            res = evaluate(cases, kp, ki, kdt, fr)
+            ok = all(r.margins.phase_margin_deg >= _limits(j)[0]
+                     and r.margins.gain_margin_db >= _limits(j)[1]
+                     and r.bandwidth_hz >= MIN_BANDWIDTH_HZ and r.spectral_radius < 1.0
+                     for j, r in enumerate(res))
+            if not ok:
+                tried.append(TorqueRateStep(kdt, kp, ki, False, None))
+                continue
+            fw = JointFirmware(kp, ki, velocity_filter_hz=jm.torque_loop.velocity_filter_hz,
+                               torque_derivative=kdt, torque_derivative_filter_hz=fr)
+            a = coupled_margins(params, firmware=fw, arms=arms, variants=nominal)
+            fails = len(a.requirement_failures())
+            tried.append(TorqueRateStep(kdt, kp, ki, True, fails))
+            if fails == 0:
+                return kp, ki, kdt, tried
+    raise RuntimeError(f"no torque-rate gain up to {KDT_MAX:g} meets the coupled requirement")
+
+
 @dataclass
 class JointDesign:
     kp: float
@@ -407,8 +542,11 @@ class JointDesign:
     results: list[CaseResult]  # design (locked) cases, nominal first
     coupled: list[CaseResult]
     outer: OuterLoop
-    file_gains: dict[str, tuple[float, float]] = field(default_factory=dict)
+    file_gains: dict[str, tuple[float, ...]] = field(default_factory=dict)
     gain_scale_for_ratio: float = math.nan
+    kdt: float = 0.0
+    pi_only: tuple[float, float] = (math.nan, math.nan)  # step 1's (kp, ki)
+    tried: list[TorqueRateStep] = field(default_factory=list)
 
     @property
     def nominal(self) -> CaseResult:
@@ -433,26 +571,32 @@ class JointDesign:
             ("closed loop stable in every case, locked and coupled",
              all(r.spectral_radius < 1 for r in [*self.results, *self.coupled])),
             (f"torque bandwidth >= {MIN_BANDWIDTH_HZ:g} Hz", n.bandwidth_hz >= MIN_BANDWIDTH_HZ),
+            (f"torque bandwidth >= {MIN_BANDWIDTH_HZ:g} Hz on every locked variant",
+             all(r.bandwidth_hz >= MIN_BANDWIDTH_HZ for r in self.results)),
             (f"torque bandwidth >= {OUTER_BANDWIDTH_RATIO:g} x outer crossover",
              self.bandwidth_ratio >= OUTER_BANDWIDTH_RATIO),
-            ("parameter file holds the designed gains",
-             all(g == (self.kp, self.ki) for g in self.file_gains.values())),
+            ("parameter file holds the designed gains (kp, ki, torque-rate gain)",
+             all(g == (self.kp, self.ki, self.kdt) for g in self.file_gains.values())),
         ]
 
 
 def design(params: UVMSParams, model=None, with_kd: bool = True) -> JointDesign:
-    """The whole design: outer crossover, robustness cases, gains, their evaluation."""
+    """The whole design: outer crossover, robustness cases, PI, torque-rate term, evaluation."""
     from modeling.model import build_model
 
     model = model if model is not None else build_model(params, check=False)
     outer = outer_loop(params, model=model)
     inertias = (float(outer.m_hat_eigenvalues.min()), float(outer.m_hat_eigenvalues.max()))
     cases = design_cases(params)
-    kp, ki = design_gains(cases)
-    res = evaluate(cases, kp, ki)
-    coupled = evaluate(coupled_cases(params, inertias), kp, ki)
+    kp0, ki0 = design_gains(cases)
+    kp, ki, kdt, tried = design_torque_rate(params, cases, kp0, ki0, model=model)
+    fr = params.joint_module.torque_loop.torque_rate_filter_hz
+    res = evaluate(cases, kp, ki, kdt, fr)
+    coupled = evaluate(coupled_cases(params, inertias), kp, ki, kdt, fr)
     d = JointDesign(kp, ki, params.joint_module.torque_loop.rate_hz, res, coupled, outer,
-                    {c.joint: (c.pi_kp, c.pi_ki) for c in params.joint_module.joints})
+                    {c.joint: (c.pi_kp, c.pi_ki, c.torque_rate_gain)
+                     for c in params.joint_module.joints},
+                    kdt=kdt, pi_only=(kp0, ki0), tried=tried)
     if with_kd:
         d.gain_scale_for_ratio = gain_scale_for_outer_crossover(
             params, res[0].bandwidth_hz / OUTER_BANDWIDTH_RATIO, model=model)
@@ -466,8 +610,16 @@ def format_design(d: JointDesign) -> str:
     worst_gm = min(d.results, key=lambda r: r.margins.gain_margin_db)
     worst_c = min(d.coupled, key=lambda r: r.margins.phase_margin_deg)
     lines = [
-        f"joint torque loop at {d.rate_hz:g} Hz (PI on the sensed torque, 1 period PWM delay)",
-        f"  designed gains      kp {d.kp:g} counts/N m, ki {d.ki:g} counts/(N m s)",
+        f"joint torque loop at {d.rate_hz:g} Hz (PI on the sensed torque + torque-rate term, 1 "
+        f"period PWM delay)",
+        f"  PI alone (step 1)   kp {d.pi_only[0]:g}, ki {d.pi_only[1]:g}",
+        "  torque-rate step    " + "; ".join(
+            f"k_dt {t.kdt:g} kp {t.kp:g} ki {t.ki:g}: "
+            + ("locked rules fail" if not t.locked_ok else
+               f"coupled {'met' if t.coupled_failures == 0 else f'fails {t.coupled_failures}x'}")
+            for t in d.tried if t.locked_ok),
+        f"  designed gains      kp {d.kp:g} counts/N m, ki {d.ki:g} counts/(N m s), torque-rate "
+        f"k_dt {d.kdt:g} counts/(N m/s)",
         f"  nominal (locked)    phase margin {n.margins.phase_margin_deg:.1f} deg at "
         f"{n.margins.crossover_hz:.1f} Hz, gain margin {n.margins.gain_margin_db:.1f} dB at "
         f"{n.margins.phase_crossover_hz:.0f} Hz",
