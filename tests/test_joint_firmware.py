@@ -46,6 +46,7 @@ AMP = 5.0
 LOCKED_TOLERANCE = 0.02  # issue 11: within 2 % of the prediction
 RIG_OFF_OVER_ON_MAX = 3.0  # compensation off is at least this much worse (max error)
 RIG_OFF_OVER_ON_RMS = 4.0  # ... and RMS error
+BENCH_BETA = 0.7  # back-EMF feed-forward of the bench (the images run with 0: joint_core.h)
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +78,8 @@ def runs(params, library):
         out[name, "off"] = js.rig_run(cmd, params, friction_compensation=False, library=library)
         out[name, "no_emf"] = js.rig_run(cmd, params, back_emf_feedforward=0.0,
                                          library=library)
+        out[name, "emf"] = js.rig_run(cmd, params, back_emf_feedforward=BENCH_BETA,
+                                      library=library)
     return out
 
 
@@ -122,17 +125,18 @@ def test_rig_with_compensation_within_two_percent(runs, signal):
 
 def test_back_emf_feedforward_improves_tracking_while_the_output_moves(runs):
     """Tracking of the command itself (RMS |delivered - command| / 5 N m) on the rig: the
-    back-EMF feed-forward (beta = 0.7) halves the error of the 0.5 Hz sine (51 % -> 25 %) and
-    cuts the step's by a quarter (39 % -> 28 %)."""
+    back-EMF feed-forward at the bench's beta = 0.7 (the images run without it) more than halves
+    the error of the 0.5 Hz sine (36.5 % -> 16.5 %) and cuts the step's by a quarter (31.8 % ->
+    23.5 %)."""
     got = {}
     for signal in ("step", "sine"):
         cmd = _commands()[signal]
-        for key in ("on", "no_emf"):
+        for key in ("emf", "no_emf"):
             r = runs[signal, key]
             got[signal, key] = float(np.sqrt(np.mean((r.output_torque - cmd) ** 2)) / AMP)
     print("tracking RMS: " + ", ".join(f"{s} {k} {v:.1%}" for (s, k), v in got.items()))
-    assert got["sine", "on"] <= 0.55 * got["sine", "no_emf"]
-    assert got["step", "on"] <= 0.8 * got["step", "no_emf"]
+    assert got["sine", "emf"] <= 0.55 * got["sine", "no_emf"]
+    assert got["step", "emf"] <= 0.8 * got["step", "no_emf"]
 
 
 def _header_float(name: str) -> float:

@@ -327,7 +327,8 @@ def predicted_output_torque(command: np.ndarray, params=None, module: int = 0,
     """python-control's prediction of the designed closed loop for the same command: the
     joint plant without a seal (ideal compensation) and the firmware's linear law, built as
     python-control blocks and interconnected: PI kp + ki T z / (z - 1) on the sensed torque's
-    error, plus beta k_e N / V_count times the rate estimate (1 - a)(z - 1) / (T (z - a)) of the
+    error, minus the torque-rate term k_dt (1 - a_r)(z - 1) / (T (z - a_r)) on the sensed torque,
+    plus beta k_e N / V_count times the rate estimate (1 - a)(z - 1) / (T (z - a)) of the
     output angle. Limits, slew and quantisation are not in it."""
     import control as ct
 
@@ -351,13 +352,18 @@ def predicted_output_torque(command: np.ndarray, params=None, module: int = 0,
     a = float(np.exp(-2 * np.pi * jm.torque_loop.velocity_filter_hz * T))
     k_emf = (back_emf_feedforward * jm.gear.ratio * jm.motor.torque_constant
              * jm.driver.duty_full_scale / jm.driver.bus_voltage)
-    blocks = [P, pi, err]
+    a_r = float(np.exp(-2 * np.pi * jm.torque_loop.torque_rate_filter_hz * T))
+    k_r = cal.torque_rate_gain * (1 - a_r) / T
+    d_term = ct.tf2io(ct.tf([k_r, -k_r], [1.0, -a_r], T), inputs=["sensed_torque"],
+                      outputs=["u_d"], name="torque_rate")
+    blocks = [P, pi, err, d_term]
     if locked:
-        total = ct.summing_junction(inputs=["u_pi"], output="u", dt=T, name="sum")
+        total = ct.summing_junction(inputs=["u_pi", "-u_d"], output="u", dt=T, name="sum")
     else:
         rate = ct.tf2io(ct.tf([(1 - a) / T * k_emf, -(1 - a) / T * k_emf], [1.0, -a], T),
                         inputs=["output_angle"], outputs=["u_ff"], name="emf")
-        total = ct.summing_junction(inputs=["u_pi", "u_ff"], output="u", dt=T, name="sum")
+        total = ct.summing_junction(inputs=["u_pi", "u_ff", "-u_d"], output="u", dt=T,
+                                    name="sum")
         blocks.append(rate)
     blocks.append(total)
     loop = ct.interconnect(blocks, inplist=["r"], outlist=["output_torque"], dt=T)

@@ -244,14 +244,12 @@ static void test_loop_drives_toward_the_reference_at_the_slew_rate(void)
 {
     int32_t d1, d2;
     start_enabled(cal0());
-    FW_CHECK(cal0()->pi_kp * 2.0f > 2.0f * (float)cal0()->duty_slew); /* two slew steps */
+    FW_CHECK(cal0()->pi_kp * 2.0f > (float)cal0()->duty_slew); /* kp e beyond one slew step */
     d1 = drive(1);
     FW_CHECK_EQ_INT(d1, cal0()->duty_slew);
-    d2 = drive(1);
-    FW_CHECK_EQ_INT(d2, 2 * cal0()->duty_slew);
     FW_CHECK_NEAR(g_c.integrator, 0.0f, 0.0f); /* limited by the slew and e > 0: held */
     d2 = drive(1);
-    FW_CHECK(d2 > 2 * cal0()->duty_slew && d2 <= 3 * cal0()->duty_slew);
+    FW_CHECK(d2 > d1 && d2 - d1 <= cal0()->duty_slew);
     FW_CHECK(g_c.integrator > 0.0f);
 }
 
@@ -729,7 +727,7 @@ static void test_feedforward_terms(void)
     FW_CHECK_NEAR(g_c.torque_rate_nm_s, 0.0f, 0.0f);
     FW_CHECK_NEAR(v, 2.0f * PI_F / 131072.0f / 1e-4f, 2e-3f);
     FW_CHECK_NEAR(g_c.emf_duty_per_rad_s, 0.7f * 896.0f, 1e-2f);
-    /* The slew limit holds the first period at 32 counts: compare the unlimited value. */
+    /* The slew limit holds the first period at duty_slew: compare the unlimited value. */
     FW_CHECK(expect > (float)k->duty_slew);
     FW_CHECK_EQ_INT(g_c.duty, k->duty_slew);
     /* With both terms off, a moving output and e = 0 give no duty. */

@@ -82,10 +82,11 @@ static void test_anti_windup_recovers_without_overshoot(void)
 {
     /* Conditional integration. Duty limit 32 counts (3.4 N m stall on the locked output): a
      * 10 N m command holds the duty at the limit for 90 ms (below the 100 ms of
-     * JOINT_SATURATION_PERIODS), then 1.5 N m. A windup integrator would have gathered
-     * ki e t = 150 x 6.6 N m x 0.09 s = 89 counts, almost three times the limit, and held the duty at
-     * the limit (the torque at 3.4 N m) for tens of ms after the command dropped. Here the
-     * integrator holds while saturated, the duty leaves the limit in the first period, and the
+     * JOINT_SATURATION_PERIODS), then 3 N m (kp x the 0.4 N m error is within the limit). A
+     * windup integrator would have gathered ki e t = 150 x 6.6 N m x 0.09 s = 89 counts, almost
+     * three times the limit, and held the duty at the limit (the torque at 3.4 N m, 13 % above
+     * the new command) for tens of ms after the command dropped. Here the integrator holds
+     * while saturated, the duty leaves the limit in the first period, and the
      * torque never comes back above the new command by more than 2 % (the overshoot that windup
      * causes); below it, the loop's own transient (that of a fresh step) applies. */
     uvms_joint_calibration k = *joint_calibration(0);
@@ -107,12 +108,12 @@ static void test_anti_windup_recovers_without_overshoot(void)
     FW_CHECK_NEAR(g_c.integrator, i_onset, 1.0f);
     for (i = 0; i < 10000; ++i) {
         float t;
-        (void)period(1.5f);
+        (void)period(3.0f);
         t = jt_plant_sensed(&g_p);
         if (i == 0) {
             FW_CHECK(!g_c.saturated);
         }
-        if (below_at < 0 && t < 1.5f * 1.02f) {
+        if (below_at < 0 && t < 3.0f * 1.02f) {
             below_at = i;
         }
         if (below_at >= 0 && t > high_after) {
@@ -124,8 +125,8 @@ static void test_anti_windup_recovers_without_overshoot(void)
     }
     FW_CHECK_EQ_INT(g_c.errors, 0);
     FW_CHECK(below_at >= 0 && below_at < 200);
-    FW_CHECK(high_after < 1.5f * 1.02f);
-    FW_CHECK_NEAR(jt_plant_sensed(&g_p), 1.5f, 0.03f);
+    FW_CHECK(high_after < 3.0f * 1.02f);
+    FW_CHECK_NEAR(jt_plant_sensed(&g_p), 3.0f, 0.06f);
     print_figure("anti-windup: saturated torque (N m)", t_sat);
     print_figure("anti-windup: integrator at the limit (counts)", i_onset);
     print_figure("anti-windup: periods to below the new command + 2 %", (float)below_at);
