@@ -12,14 +12,18 @@ normalisation). Measured (`pytest tests/test_joint_firmware.py -s` prints them):
 
 | case | max | RMS |
 |---|---|---|
-| locked output (design condition), step / sine | 1.2 % / 0.25 % | 0.18 % / 0.07 % |
-| rig + true seal, compensation on, step / sine | 7.8 % / 7.6 % | 3.7 % / 4.2 % |
-| rig + true seal, compensation off, step / sine | 26 % / 27 % | 18 % / 18 % |
+| locked output (design condition), step / sine | 1.2 % / 0.13 % | 0.13 % / 0.03 % |
+| rig + true seal, compensation on, step / sine | 3.8 % / 5.7 % | 2.8 % / 3.2 % |
+| rig + true seal, compensation off, step / sine | 22 % / 27 % | 16 % / 18 % |
 
-On the rig the 2 % of issue 11 is not met (a strict xfail records it): the seal acts on the
-output axis directly, while its compensation reaches the sensor only through the torque loop,
-whose bandwidth on a moving load is a few Hz (the back EMF; docs/joint.md). The compensation
-cuts the deviation 3.3x (max) and 4-5x (RMS).
+On the rig the 2 % of issue 11 is not met (a strict xfail records it). Measured cause
+(docs/joint.md, "Why the rig misses 2 %"): the run is the linear closed loop driven by the
+command, the seal torque and the firmware's estimate (superposition reproduces it to 0.06 %
+for the sine); the estimate reaches the output through the loop's T_ref -> T_out (G_cl), the
+seal through its own path S, and on a moving load G_cl + S is far from 0 (the loop's bandwidth
+there is ~1 Hz: the back EMF). With the true seal equal to the calibration (a perfect model;
+estimate error 0.33 % for the sine) the deviation is still 2.4 % / 4.3 %: the Dahl state's lag
+and the encoder's quantised rate are not the cause.
 """
 
 from __future__ import annotations
@@ -115,12 +119,31 @@ def test_seal_compensation_brings_the_rig_closer_to_the_prediction(runs, signal)
 
 
 @pytest.mark.xfail(strict=True, reason="issue 11's 2 % is not reached on the moving rig: the "
-                   "compensation acts through a torque loop of a few Hz on a moving load "
-                   "(measured 7.8 % step, 7.6 % sine; docs in the module)")
+                   "compensation reaches the output through the closed loop, the seal through "
+                   "its own path, and the two differ on a moving load (measured 3.8 % step, "
+                   "5.7 % sine; 2.4 % / 4.3 % with a perfect seal model; docs/joint.md)")
 @pytest.mark.parametrize("signal", ["step", "sine"])
 def test_rig_with_compensation_within_two_percent(runs, signal):
     mx, _ = _err(runs[signal, "on"], runs[signal, "pred_rig"])
     assert mx <= LOCKED_TOLERANCE
+
+
+@pytest.mark.parametrize("signal", ["step", "sine"])
+def test_a_perfect_seal_model_still_misses_two_percent_on_the_rig(params, library, signal):
+    """The cause of the xfail above is not the calibration mismatch nor the estimate's lag or
+    quantisation: with the rig's true seal equal to the calibration the deviation from the
+    seal-free prediction is still above 2 % (measured 2.4 % step, 4.3 % sine) and not below
+    half of the file's case."""
+    jm = params.joint_module
+    rig = dataclasses.replace(jm.test_rig, true_seal_scale=np.ones(3))
+    perfect = dataclasses.replace(params, joint_module=dataclasses.replace(jm, test_rig=rig))
+    cmd = _commands()[signal]
+    pred = js.predicted_output_torque(cmd, params, library=library)
+    mx, _ = _err(js.rig_run(cmd, perfect, library=library), pred)
+    mx_file, _ = _err(js.rig_run(cmd, params, library=library), pred)
+    print(f"rig {signal}, true seal = calibration: max {mx:.2%} (file's seal {mx_file:.2%})")
+    assert mx > LOCKED_TOLERANCE
+    assert mx >= 0.5 * mx_file
 
 
 def test_back_emf_feedforward_improves_tracking_while_the_output_moves(runs):
