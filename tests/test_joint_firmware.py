@@ -14,7 +14,7 @@ normalisation). Measured (`pytest tests/test_joint_firmware.py -s` prints them):
 |---|---|---|
 | locked output (design condition), step / sine | 1.2 % / 0.13 % | 0.13 % / 0.03 % |
 | rig + true seal, compensation on, step / sine | 3.8 % / 5.7 % | 2.8 % / 3.2 % |
-| rig + true seal, compensation off, step / sine | 22 % / 27 % | 16 % / 18 % |
+| rig + true seal, compensation off, step / sine | 23 % / 29 % | 19 % / 19 % |
 
 On the rig the 2 % of issue 11 is not met (a strict xfail records it). Measured cause
 (docs/joint.md, "Why the rig misses 2 %"): the run is the linear closed loop driven by the

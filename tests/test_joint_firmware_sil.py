@@ -90,10 +90,12 @@ def _run(sil: js.JointModuleSIL, angles, rates, torque: float | None):
 def test_held_output_matches_the_locked_run_of_the_bare_core(params, library):
     """The module in the SIL with its output held is the bare core on the locked plant
     (firmware.tools.joint_sil.rig_run): the same firmware, the same plant (limit 1), the
-    commands through the bus; per outer period the mean delivered torque agrees within one
-    ADC count (9.8 mN m: where a reading falls on a rounding boundary, the two paths' last
-    float bits can round it differently, and the loops then differ by that count), and reaches
-    2 N m within 2 %."""
+    commands through the bus; per outer period the mean delivered torque agrees within 1.5
+    ADC counts (where a reading falls on a rounding boundary, the two paths' last float bits
+    can round it differently: one count, 9.8 mN m, which through the torque-rate term is a
+    7-count duty doublet, so the two loops' dither around the last count can differ by up to
+    1.3 counts in a 20-period mean, measured; without that term the bound was one count), and
+    reaches 2 N m within 2 %."""
     sil = js.JointModuleSIL(0, params, noise=False, library=library)
     sil.enable()
     n = 1000  # 2 s
@@ -103,7 +105,9 @@ def test_held_output_matches_the_locked_run_of_the_bare_core(params, library):
     sil_t = np.array([r.torque_nm for r in res])
     assert res[-1].state == js.STATE_ENABLED and res[-1].errors == 0
     one_count = abs(params.joint_module.joints[0].torque_gain)
-    np.testing.assert_allclose(sil_t, ref_mean, rtol=0, atol=one_count)
+    np.testing.assert_allclose(sil_t, ref_mean, rtol=0, atol=1.5 * one_count)
+    # Outside the dither of the last count (the first 0.5 s: the transient) one count holds.
+    np.testing.assert_allclose(sil_t[:250], ref_mean[:250], rtol=0, atol=one_count)
     assert sil_t[-1] == pytest.approx(2.0, rel=0.02)
 
 

@@ -182,6 +182,7 @@ static void same(const world *w, const char *when)
     if (a->state != b->state || a->errors != b->errors || a->duty != b->duty ||
         memcmp(&a->integrator, &b->integrator, sizeof a->integrator) != 0 ||
         memcmp(&a->torque_cmd, &b->torque_cmd, sizeof a->torque_cmd) != 0 ||
+        memcmp(&a->torque_rate_nm_s, &b->torque_rate_nm_s, sizeof a->torque_rate_nm_s) != 0 ||
         a->periods_since_cmd != b->periods_since_cmd ||
         a->bus_error_level != b->bus_error_level ||
         a->hash_words_matched != b->hash_words_matched) {
@@ -261,7 +262,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     module = (uint8_t)(data[0] % UVMS_JOINT_COUNT);
     o = joint_core_default_options();
     o.friction_compensation = (data[0] & 0x40u) == 0u;
-    o.back_emf_feedforward = (data[0] & 0x80u) ? 0.0f : JOINT_BACK_EMF_FEEDFORWARD_DEFAULT;
+    /* The images' beta (0) or the bench's (0.7): both paths of the loop law are reached. */
+    o.back_emf_feedforward = (data[0] & 0x80u) ? JOINT_BACK_EMF_FEEDFORWARD_DEFAULT : 0.7f;
     if (!joint_core_init(&w->a_core, joint_calibration(module), &o) ||
         !joint_core_init(&w->b_core, joint_calibration(module), &o) ||
         !joint_node_init(&w->a_node, module)) {
