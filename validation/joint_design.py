@@ -500,8 +500,14 @@ def design_torque_rate(params: UVMSParams, cases: Sequence[Case], kp0: float, ki
     tried. Raises RuntimeError if no k_dt up to KDT_MAX works."""
     from modeling.model import build_model
 
-    from .coupled_analysis import (MODES, VALVE_CASES, JointFirmware, arm_points,
-                                   coupled_margins, hardware_variants)
+    from .coupled_analysis import (
+        MODES,
+        VALVE_CASES,
+        JointFirmware,
+        arm_points,
+        coupled_margins,
+        hardware_variants,
+    )
 
     model = model if model is not None else build_model(params, check=False)
     arms = arm_points(model, TASK_POINTS, VALVE_CASES, MODES)
