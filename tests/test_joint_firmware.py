@@ -12,14 +12,18 @@ normalisation). Measured (`pytest tests/test_joint_firmware.py -s` prints them):
 
 | case | max | RMS |
 |---|---|---|
-| locked output (design condition), step / sine | 1.2 % / 0.25 % | 0.18 % / 0.07 % |
-| rig + true seal, compensation on, step / sine | 7.8 % / 7.6 % | 3.7 % / 4.2 % |
-| rig + true seal, compensation off, step / sine | 26 % / 27 % | 18 % / 18 % |
+| locked output (design condition), step / sine | 1.2 % / 0.13 % | 0.13 % / 0.03 % |
+| rig + true seal, compensation on, step / sine | 3.8 % / 5.7 % | 2.8 % / 3.2 % |
+| rig + true seal, compensation off, step / sine | 23 % / 29 % | 19 % / 19 % |
 
-On the rig the 2 % of issue 11 is not met (a strict xfail records it): the seal acts on the
-output axis directly, while its compensation reaches the sensor only through the torque loop,
-whose bandwidth on a moving load is a few Hz (the back EMF; docs/joint.md). The compensation
-cuts the deviation 3.3x (max) and 4-5x (RMS).
+On the rig the 2 % of issue 11 is not met (a strict xfail records it). Measured cause
+(docs/joint.md, "Why the rig misses 2 %"): the run is the linear closed loop driven by the
+command, the seal torque and the firmware's estimate (superposition reproduces it to 0.06 %
+for the sine); the estimate reaches the output through the loop's T_ref -> T_out (G_cl), the
+seal through its own path S, and on a moving load G_cl + S is far from 0 (the loop's bandwidth
+there is ~1 Hz: the back EMF). With the true seal equal to the calibration (a perfect model;
+estimate error 0.33 % for the sine) the deviation is still 2.4 % / 4.3 %: the Dahl state's lag
+and the encoder's quantised rate are not the cause.
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ AMP = 5.0
 LOCKED_TOLERANCE = 0.02  # issue 11: within 2 % of the prediction
 RIG_OFF_OVER_ON_MAX = 3.0  # compensation off is at least this much worse (max error)
 RIG_OFF_OVER_ON_RMS = 4.0  # ... and RMS error
+BENCH_BETA = 0.7  # back-EMF feed-forward of the bench (the images run with 0: joint_core.h)
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +82,8 @@ def runs(params, library):
         out[name, "off"] = js.rig_run(cmd, params, friction_compensation=False, library=library)
         out[name, "no_emf"] = js.rig_run(cmd, params, back_emf_feedforward=0.0,
                                          library=library)
+        out[name, "emf"] = js.rig_run(cmd, params, back_emf_feedforward=BENCH_BETA,
+                                      library=library)
     return out
 
 
@@ -112,27 +119,47 @@ def test_seal_compensation_brings_the_rig_closer_to_the_prediction(runs, signal)
 
 
 @pytest.mark.xfail(strict=True, reason="issue 11's 2 % is not reached on the moving rig: the "
-                   "compensation acts through a torque loop of a few Hz on a moving load "
-                   "(measured 7.8 % step, 7.6 % sine; docs in the module)")
+                   "compensation reaches the output through the closed loop, the seal through "
+                   "its own path, and the two differ on a moving load (measured 3.8 % step, "
+                   "5.7 % sine; 2.4 % / 4.3 % with a perfect seal model; docs/joint.md)")
 @pytest.mark.parametrize("signal", ["step", "sine"])
 def test_rig_with_compensation_within_two_percent(runs, signal):
     mx, _ = _err(runs[signal, "on"], runs[signal, "pred_rig"])
     assert mx <= LOCKED_TOLERANCE
 
 
+@pytest.mark.parametrize("signal", ["step", "sine"])
+def test_a_perfect_seal_model_still_misses_two_percent_on_the_rig(params, library, signal):
+    """The cause of the xfail above is not the calibration mismatch nor the estimate's lag or
+    quantisation: with the rig's true seal equal to the calibration the deviation from the
+    seal-free prediction is still above 2 % (measured 2.4 % step, 4.3 % sine) and not below
+    half of the file's case."""
+    jm = params.joint_module
+    rig = dataclasses.replace(jm.test_rig, true_seal_scale=np.ones(3))
+    perfect = dataclasses.replace(params, joint_module=dataclasses.replace(jm, test_rig=rig))
+    cmd = _commands()[signal]
+    pred = js.predicted_output_torque(cmd, params, library=library)
+    mx, _ = _err(js.rig_run(cmd, perfect, library=library), pred)
+    mx_file, _ = _err(js.rig_run(cmd, params, library=library), pred)
+    print(f"rig {signal}, true seal = calibration: max {mx:.2%} (file's seal {mx_file:.2%})")
+    assert mx > LOCKED_TOLERANCE
+    assert mx >= 0.5 * mx_file
+
+
 def test_back_emf_feedforward_improves_tracking_while_the_output_moves(runs):
     """Tracking of the command itself (RMS |delivered - command| / 5 N m) on the rig: the
-    back-EMF feed-forward (beta = 0.7) halves the error of the 0.5 Hz sine (51 % -> 25 %) and
-    cuts the step's by a quarter (39 % -> 28 %)."""
+    back-EMF feed-forward at the bench's beta = 0.7 (the images run without it) more than halves
+    the error of the 0.5 Hz sine (36.5 % -> 16.5 %) and cuts the step's by a quarter (31.8 % ->
+    23.5 %)."""
     got = {}
     for signal in ("step", "sine"):
         cmd = _commands()[signal]
-        for key in ("on", "no_emf"):
+        for key in ("emf", "no_emf"):
             r = runs[signal, key]
             got[signal, key] = float(np.sqrt(np.mean((r.output_torque - cmd) ** 2)) / AMP)
     print("tracking RMS: " + ", ".join(f"{s} {k} {v:.1%}" for (s, k), v in got.items()))
-    assert got["sine", "on"] <= 0.55 * got["sine", "no_emf"]
-    assert got["step", "on"] <= 0.8 * got["step", "no_emf"]
+    assert got["sine", "emf"] <= 0.55 * got["sine", "no_emf"]
+    assert got["step", "emf"] <= 0.8 * got["step", "no_emf"]
 
 
 def _header_float(name: str) -> float:
