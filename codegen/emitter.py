@@ -45,6 +45,9 @@ class Precision:
     prefix: str  # C identifiers: uvms_closure / uvmsf_closure
     macro: str  # macros: UVMS_CLOSURE_SZ_W / UVMSF_CLOSURE_SZ_W
     libm_suffix: str  # "" (sin) | "f" (sinf)
+    # sin and cos of one argument through the generated <prefix>_sincos (float only: the double
+    # backend stays bit-identical to CasADi's virtual machine, which calls libm sin and cos).
+    sincos: bool = False
 
     def fn(self, name: str) -> str:
         return name + self.libm_suffix
@@ -81,7 +84,7 @@ def _special(v: float, ctype: str) -> str:
 
 
 DOUBLE = Precision("double", "double", "uvms", "UVMS", "")
-FLOAT = Precision("float", "float", "uvmsf", "UVMSF", "f")
+FLOAT = Precision("float", "float", "uvmsf", "UVMSF", "f", sincos=True)
 PRECISIONS: tuple[Precision, ...] = (DOUBLE, FLOAT)
 
 
@@ -166,8 +169,8 @@ Ref = Callable[[int], str]
 
 # Operations emitted as libm calls. On common ABIs a call clobbers every floating-point
 # register, so the emitter hoists calls whose arguments depend on inputs only to the top of the
-# algorithm, where few values are live (and sin/cos of one argument sit side by side, which
-# compilers merge into one sincos).
+# algorithm, where few values are live (and sin/cos of one argument sit side by side: the float
+# backend evaluates them with one generated sincos, ``sincos_pairs``).
 CALLS = frozenset(set(_LIBM1) | set(_LIBM2)) - {ca.OP_FABS, ca.OP_SQRT, ca.OP_FMIN, ca.OP_FMAX,
                                                  ca.OP_COPYSIGN}
 
@@ -327,8 +330,22 @@ def emit_chunks(plan: Plan, p: Precision, in_refs: Sequence[Ref], out_refs: Sequ
         lines = []
         uses_in = uses_out = uses_w = False
         local: set[int] = set()
+        pairs = sincos_pairs(vals, g) if p.sincos else {}
+        paired = {x for first, sc in pairs.items() for x in sc if x != first}
         for v in g:
             val = vals[v]
+            if v in paired or v in pairs:
+                if v in w_index:
+                    uses_w = True
+                else:
+                    local.add(v)
+            if v in paired:
+                continue  # written by the sincos call of its partner
+            if v in pairs:
+                s, c = pairs[v]
+                uses_w |= val.args[0] in w_index
+                lines.append(f"{p.prefix}_sincos({ref(val.args[0])}, &{ref(s)}, &{ref(c)});")
+                continue
             if val.op == ca.OP_OUTPUT:
                 uses_out = True
                 assert val.out is not None
@@ -350,6 +367,28 @@ def emit_chunks(plan: Plan, p: Precision, in_refs: Sequence[Ref], out_refs: Sequ
             lines.append(f"{ref(v)} = {rhs};")
         chunks.append(Chunk(tuple(lines), tuple(sorted(local)), uses_w, uses_in, uses_out))
     return chunks, n_w
+
+
+def sincos_pairs(vals: Sequence[Value], group: Sequence[int]) -> dict[int, tuple[int, int]]:
+    """sin and cos of one argument within one chunk: {first of the two in ``group``: (sin value,
+    cos value)}. The float backend evaluates each pair with one call of the generated
+    ``<prefix>_sincos`` (one range reduction, no libm call) at the position of the first; the
+    second needs nothing the first does not, since both read the same operand."""
+    sin_of: dict[int, int] = {}
+    cos_of: dict[int, int] = {}
+    for v in group:
+        op = vals[v].op
+        if op == ca.OP_SIN:
+            sin_of.setdefault(vals[v].args[0], v)
+        elif op == ca.OP_COS:
+            cos_of.setdefault(vals[v].args[0], v)
+    pos = {v: i for i, v in enumerate(group)}
+    out: dict[int, tuple[int, int]] = {}
+    for arg, s in sin_of.items():
+        c = cos_of.get(arg)
+        if c is not None:
+            out[min(s, c, key=pos.__getitem__)] = (s, c)
+    return out
 
 
 def _local(value: int) -> str:

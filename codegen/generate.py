@@ -401,6 +401,7 @@ def _kernel_context(k: Kernel, p: Precision) -> dict[str, object]:
         "zero_lines": zero_lines, "decls": [_wrap_decl(p.ctype, c.values) for c in chunks],
         "checks": checks, "unused_inputs": [x for i, x in enumerate(k.inputs) if i not in used],
         "sz_w": k.work_size, "chunk_size": k.spec.chunk_size or CHUNK_SIZE,
+        "sincos": any(line.startswith(f"{p.prefix}_sincos(") for c in chunks for line in c.lines),
     }
 
 

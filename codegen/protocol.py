@@ -151,6 +151,24 @@ def kinds(msgs: list[MessageInfo]) -> list[MessageInfo]:
     return list(seen.values())
 
 
+def first_rows(msgs: list[MessageInfo]) -> list[int]:
+    """Row of each kind's first message (kinds() order). Raises ProtocolError unless every
+    kind's rows are consecutive with consecutive ascending nodes: the firmware's O(1)
+    (kind, node) lookup adds node - first node to the first row."""
+    out: list[int] = []
+    for k in kinds(msgs):
+        rows = [i for i, m in enumerate(msgs) if m.kind == k.kind]
+        if rows != list(range(rows[0], rows[0] + len(rows))):
+            raise ProtocolError(f"{k.kind}: its messages do not have consecutive ids")
+        nodes = [msgs[i].node for i in rows]
+        if k.node is not None and nodes != list(range(k.node, k.node + len(rows))):
+            raise ProtocolError(f"{k.kind}: nodes {nodes} are not consecutive in id order")
+        if k.node is None and len(rows) != 1:
+            raise ProtocolError(f"{k.kind}: {len(rows)} messages of a kind without a node")
+        out.append(rows[0])
+    return out
+
+
 def _c_float(x: float) -> str:
     if x == round(x) and abs(x) < 1e15:
         return f"{round(x)}.0f"
@@ -208,6 +226,7 @@ def render_protocol(banner: str, path: Path = DBC_PATH) -> dict[str, str]:
     meta = env.get_template("uvms_bus_meta.h.j2").render(
         banner=banner, dbc=DBC_LABEL, dbc_digest=digest, cantools=cantools.__version__,
         bitrate=int(db.dbc.attributes["Baudrate"].value), msgs=msgs, kinds=kinds(msgs),
+        first_rows=first_rows(msgs),
         bus_classes=BUS_CLASSES, nodes=NODES, e2e=E2E_SIGNALS, snake=_snake,
         c_float=_c_float, inverse=_inverse)
     return {

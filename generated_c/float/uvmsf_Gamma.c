@@ -13,6 +13,38 @@ typedef char uvmsf_Gamma_in_is_packed[(sizeof(uvmsf_Gamma_in) == UVMSF_GAMMA_N_I
 typedef char uvmsf_Gamma_out_is_packed[(sizeof(uvmsf_Gamma_out) == UVMSF_GAMMA_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 4 chunk(s) of at
  * most 250 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -51,35 +83,25 @@ void uvmsf_Gamma_eval_0(const uvmsf_Gamma_in *restrict in, uvmsf_Gamma_out *rest
     out->Gamma[8][0] = 0.0f;
     out->Gamma[8][1] = 0.0f;
     a2 = in->q_all[12];
-    a3 = cosf(a2);
-    a6 = sinf(a2);
+    uvmsf_sincos(a2, &a6, &a3);
     a12 = in->q_all[6];
-    a13 = cosf(a12);
+    uvmsf_sincos(a12, &a20, &a13);
     a17 = in->q_all[7];
-    a18 = cosf(a17);
-    a20 = sinf(a12);
-    a21 = sinf(a17);
+    uvmsf_sincos(a17, &a21, &a18);
     a27 = in->q_all[8];
-    w[0] = cosf(a27);
-    w[1] = sinf(a27);
+    uvmsf_sincos(a27, &w[1], &w[0]);
     a67 = in->q_all[5];
-    w[2] = cosf(a67);
+    uvmsf_sincos(a67, &w[7], &w[2]);
     a69 = in->q_all[4];
-    w[3] = cosf(a69);
+    uvmsf_sincos(a69, &w[5], &w[3]);
     a72 = in->q_all[9];
-    a73 = cosf(a72);
+    uvmsf_sincos(a72, &a77, &a73);
     a74 = in->q_all[10];
-    a75 = cosf(a74);
-    a77 = sinf(a72);
-    a78 = sinf(a74);
+    uvmsf_sincos(a74, &a78, &a75);
     a81 = in->q_all[11];
-    w[4] = cosf(a81);
-    w[5] = sinf(a69);
+    uvmsf_sincos(a81, &w[9], &w[4]);
     a87 = in->q_all[3];
-    w[6] = sinf(a87);
-    w[7] = sinf(a67);
-    w[8] = cosf(a87);
-    w[9] = sinf(a81);
+    uvmsf_sincos(a87, &w[6], &w[8]);
     w[10] = 0.0625f;
     a1 = 0.707106769f;
     w[11] = a1 * a3;

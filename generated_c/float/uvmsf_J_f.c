@@ -13,6 +13,38 @@ typedef char uvmsf_J_f_in_is_packed[(sizeof(uvmsf_J_f_in) == UVMSF_J_F_N_IN * si
 typedef char uvmsf_J_f_out_is_packed[(sizeof(uvmsf_J_f_out) == UVMSF_J_F_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 4 chunk(s) of at
  * most 250 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -35,35 +67,25 @@ void uvmsf_J_f_eval_0(const uvmsf_J_f_in *restrict in, uvmsf_J_f_out *restrict o
         a174, a176, a177, a178, a180, a181, a187, a188, a189, a190, a193, a195, a197, a198, a200;
     (void)out;
     a0 = in->q_all[5];
-    w[0] = cosf(a0);
+    uvmsf_sincos(a0, &w[5], &w[0]);
     a2 = in->q_all[4];
-    w[1] = cosf(a2);
+    uvmsf_sincos(a2, &w[3], &w[1]);
     a5 = in->q_all[9];
-    a6 = cosf(a5);
+    uvmsf_sincos(a5, &a10, &a6);
     a7 = in->q_all[10];
-    a8 = cosf(a7);
-    a10 = sinf(a5);
-    a11 = sinf(a7);
+    uvmsf_sincos(a7, &a11, &a8);
     a14 = in->q_all[11];
-    w[2] = cosf(a14);
-    w[3] = sinf(a2);
+    uvmsf_sincos(a14, &w[7], &w[2]);
     a20 = in->q_all[3];
-    w[4] = sinf(a20);
-    w[5] = sinf(a0);
-    w[6] = cosf(a20);
-    w[7] = sinf(a14);
+    uvmsf_sincos(a20, &w[4], &w[6]);
     a134 = in->q_all[12];
-    a135 = cosf(a134);
-    a138 = sinf(a134);
+    uvmsf_sincos(a134, &a138, &a135);
     a141 = in->q_all[6];
-    w[8] = cosf(a141);
+    uvmsf_sincos(a141, &w[9], &w[8]);
     a143 = in->q_all[7];
-    a144 = cosf(a143);
-    w[9] = sinf(a141);
-    a147 = sinf(a143);
+    uvmsf_sincos(a143, &a147, &a144);
     a150 = in->q_all[8];
-    w[10] = sinf(a150);
-    w[11] = cosf(a150);
+    uvmsf_sincos(a150, &w[10], &w[11]);
     w[12] = w[0] * w[1];
     a9 = a6 * a8;
     a12 = a10 * a11;

@@ -13,6 +13,38 @@ typedef char uvmsf_closure_in_is_packed[(sizeof(uvmsf_closure_in) == UVMSF_CLOSU
 typedef char uvmsf_closure_out_is_packed[(sizeof(uvmsf_closure_out) == UVMSF_CLOSURE_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 1 chunk(s) of at
  * most 250 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -39,31 +71,27 @@ void uvmsf_closure_eval_0(const uvmsf_closure_in *restrict in, uvmsf_closure_out
     (void)w;
     a2 = -0.707106769f;
     a3 = in->q_all[12];
-    a4 = cosf(a3);
+    uvmsf_sincos(a3, &a7, &a4);
     a5 = a2 * a4;
     a6 = 0.707106769f;
-    a7 = sinf(a3);
     a8 = a6 * a7;
     a9 = a5 + a8;
     a12 = a6 * a4;
     a13 = a2 * a7;
     a14 = a12 - a13;
     a15 = in->q_all[6];
-    a16 = cosf(a15);
+    uvmsf_sincos(a15, &a20, &a16);
     a17 = in->q_all[7];
-    a18 = cosf(a17);
+    uvmsf_sincos(a17, &a21, &a18);
     a19 = a16 * a18;
-    a20 = sinf(a15);
-    a21 = sinf(a17);
     a22 = a20 * a21;
     a23 = a19 - a22;
     a24 = in->q_all[8];
-    a25 = sinf(a24);
+    uvmsf_sincos(a24, &a25, &a30);
     a26 = a23 * a25;
     a27 = a16 * a21;
     a28 = a20 * a18;
     a29 = a27 + a28;
-    a30 = cosf(a24);
     a31 = a29 * a30;
     a32 = a26 + a31;
     a33 = a14 * a32;
@@ -83,38 +111,32 @@ void uvmsf_closure_eval_0(const uvmsf_closure_in *restrict in, uvmsf_closure_out
     a97 = in->q_all[3];
     a98 = -a97;
     a99 = sinf(a98);
-    a100 = cosf(a97);
+    uvmsf_sincos(a97, &a142, &a100);
     a101 = atan2f(a99, a100);
     a103 = in->q_all[4];
     a104 = -a103;
     a105 = sinf(a104);
-    a106 = cosf(a103);
+    uvmsf_sincos(a103, &a140, &a106);
     a107 = atan2f(a105, a106);
     a109 = atan2f(a82, a38);
     a110 = in->q_all[5];
     a111 = a109 - a110;
-    a112 = sinf(a111);
-    a113 = cosf(a111);
+    uvmsf_sincos(a111, &a112, &a113);
     a114 = atan2f(a112, a113);
-    a116 = cosf(a110);
+    uvmsf_sincos(a110, &a144, &a116);
     a117 = a116 * a106;
     a119 = in->q_all[9];
-    a120 = cosf(a119);
+    uvmsf_sincos(a119, &a127, &a120);
     a124 = in->q_all[10];
-    a125 = cosf(a124);
+    uvmsf_sincos(a124, &a128, &a125);
     a126 = a120 * a125;
-    a127 = sinf(a119);
-    a128 = sinf(a124);
     a129 = a127 * a128;
     a130 = a126 - a129;
     a134 = in->q_all[11];
-    a135 = cosf(a134);
+    uvmsf_sincos(a134, &a161, &a135);
     a136 = a130 * a135;
-    a140 = sinf(a103);
     a141 = a116 * a140;
-    a142 = sinf(a97);
     a143 = a141 * a142;
-    a144 = sinf(a110);
     a145 = a144 * a100;
     a146 = a143 - a145;
     a148 = a127 * a125;
@@ -124,7 +146,6 @@ void uvmsf_closure_eval_0(const uvmsf_closure_in *restrict in, uvmsf_closure_out
     a158 = a144 * a142;
     a159 = a141 * a100;
     a160 = a158 + a159;
-    a161 = sinf(a134);
     a169 = a144 * a106;
     a171 = a116 * a100;
     a172 = a144 * a140;
@@ -146,13 +167,11 @@ void uvmsf_closure_eval_0(const uvmsf_closure_in *restrict in, uvmsf_closure_out
     a204 = atan2f(a198, a203);
     a205 = -0.52359879f;
     a206 = a204 - a205;
-    a207 = sinf(a206);
-    a208 = cosf(a206);
+    uvmsf_sincos(a206, &a207, &a208);
     a209 = atan2f(a207, a208);
     a210 = a110 - a209;
     a211 = a210 - a110;
-    a212 = sinf(a211);
-    a213 = cosf(a211);
+    uvmsf_sincos(a211, &a212, &a213);
     a214 = atan2f(a212, a213);
     a0 = -0.506203115f;
     a1 = 0.0625f;

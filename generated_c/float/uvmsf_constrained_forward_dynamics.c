@@ -13,6 +13,38 @@ typedef char uvmsf_constrained_forward_dynamics_in_is_packed[(sizeof(uvmsf_const
 typedef char uvmsf_constrained_forward_dynamics_out_is_packed[(sizeof(uvmsf_constrained_forward_dynamics_out) == UVMSF_CONSTRAINED_FORWARD_DYNAMICS_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 27 chunk(s) of at
  * most 250 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -61,44 +93,40 @@ void uvmsf_constrained_forward_dynamics_eval_0(const uvmsf_constrained_forward_d
     out->q_all_dot[3] = 0.0f;
     out->q_all_dot[4] = 0.0f;
     a0 = in->q_all[5];
-    w[0] = cosf(a0);
+    uvmsf_sincos(a0, &w[52], &w[0]);
     a2 = in->q_all[4];
-    w[1] = cosf(a2);
+    uvmsf_sincos(a2, &w[48], &w[1]);
     w[2] = w[0] * w[1];
     w[3] = 0.0625f;
     w[4] = 0.707106769f;
     a7 = in->q_all[12];
-    w[5] = cosf(a7);
+    uvmsf_sincos(a7, &w[8], &w[5]);
     w[6] = w[4] * w[5];
     w[7] = -0.707106769f;
-    w[8] = sinf(a7);
     a12 = w[7] * w[8];
     w[9] = w[6] - a12;
     a14 = w[3] * w[9];
     w[10] = 0.200000003f;
     w[11] = 0.349999994f;
     a17 = in->q_all[6];
-    w[12] = cosf(a17);
+    uvmsf_sincos(a17, &w[16], &w[12]);
     w[13] = w[11] * w[12];
     a20 = w[10] + w[13];
     w[14] = 0.25f;
     a22 = in->q_all[7];
-    w[15] = cosf(a22);
+    uvmsf_sincos(a22, &w[17], &w[15]);
     a24 = w[12] * w[15];
-    w[16] = sinf(a17);
-    w[17] = sinf(a22);
     a27 = w[16] * w[17];
     w[18] = a24 - a27;
     w[19] = w[14] * w[18];
     a30 = a20 + w[19];
     w[20] = 0.287999988f;
     a32 = in->q_all[8];
-    w[21] = cosf(a32);
+    uvmsf_sincos(a32, &w[23], &w[21]);
     a34 = w[18] * w[21];
     a35 = w[12] * w[17];
     a36 = w[16] * w[15];
     w[22] = a35 + a36;
-    w[23] = sinf(a32);
     a39 = w[22] * w[23];
     w[24] = a34 - a39;
     a41 = w[20] * w[24];
@@ -133,25 +161,20 @@ void uvmsf_constrained_forward_dynamics_eval_0(const uvmsf_constrained_forward_d
     a70 = a52 + a69;
     w[40] = a14 + a70;
     a72 = in->q_all[9];
-    w[41] = cosf(a72);
+    uvmsf_sincos(a72, &w[43], &w[41]);
     a74 = in->q_all[10];
-    w[42] = cosf(a74);
+    uvmsf_sincos(a74, &w[44], &w[42]);
     a76 = w[41] * w[42];
-    w[43] = sinf(a72);
-    w[44] = sinf(a74);
     a79 = w[43] * w[44];
     w[45] = a76 - a79;
     a81 = in->q_all[11];
-    w[46] = cosf(a81);
+    uvmsf_sincos(a81, &w[63], &w[46]);
     w[47] = w[45] * w[46];
     a84 = w[2] * w[47];
-    w[48] = sinf(a2);
     w[49] = w[0] * w[48];
     a87 = in->q_all[3];
-    w[50] = sinf(a87);
+    uvmsf_sincos(a87, &w[50], &w[53]);
     w[51] = w[49] * w[50];
-    w[52] = sinf(a0);
-    w[53] = cosf(a87);
     w[54] = w[52] * w[53];
     w[55] = w[51] - w[54];
     w[56] = w[43] * w[42];
@@ -163,7 +186,6 @@ void uvmsf_constrained_forward_dynamics_eval_0(const uvmsf_constrained_forward_d
     w[60] = w[52] * w[50];
     w[61] = w[49] * w[53];
     w[62] = w[60] + w[61];
-    w[63] = sinf(a81);
     a104 = w[62] * w[63];
     w[64] = a99 - a104;
     w[65] = w[52] * w[1];

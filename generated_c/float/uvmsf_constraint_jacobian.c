@@ -13,6 +13,38 @@ typedef char uvmsf_constraint_jacobian_in_is_packed[(sizeof(uvmsf_constraint_jac
 typedef char uvmsf_constraint_jacobian_out_is_packed[(sizeof(uvmsf_constraint_jacobian_out) == UVMSF_CONSTRAINT_JACOBIAN_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 3 chunk(s) of at
  * most 250 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -120,35 +152,25 @@ void uvmsf_constraint_jacobian_eval_0(const uvmsf_constraint_jacobian_in *restri
     out->constraint_jacobian[9][8] = 0.0f;
     out->constraint_jacobian[9][12] = 0.0f;
     a9 = in->q_all[9];
-    w[0] = sinf(a9);
+    uvmsf_sincos(a9, &w[0], &w[2]);
     a13 = in->q_all[10];
-    w[1] = cosf(a13);
-    w[2] = cosf(a9);
-    w[3] = sinf(a13);
+    uvmsf_sincos(a13, &w[3], &w[1]);
     a23 = in->q_all[11];
-    w[4] = cosf(a23);
+    uvmsf_sincos(a23, &w[9], &w[4]);
     a28 = in->q_all[5];
-    a29 = cosf(a28);
+    uvmsf_sincos(a28, &w[7], &a29);
     a30 = in->q_all[4];
-    w[5] = sinf(a30);
+    uvmsf_sincos(a30, &w[5], &a64);
     a33 = in->q_all[3];
-    w[6] = cosf(a33);
-    w[7] = sinf(a28);
-    w[8] = sinf(a33);
-    w[9] = sinf(a23);
-    a64 = cosf(a30);
+    uvmsf_sincos(a33, &w[8], &w[6]);
     a203 = in->q_all[6];
-    w[10] = cosf(a203);
+    uvmsf_sincos(a203, &w[12], &w[10]);
     a208 = in->q_all[7];
-    w[11] = cosf(a208);
-    w[12] = sinf(a203);
-    w[13] = sinf(a208);
+    uvmsf_sincos(a208, &w[13], &w[11]);
     a218 = in->q_all[8];
-    w[14] = cosf(a218);
-    w[15] = sinf(a218);
+    uvmsf_sincos(a218, &w[15], &w[14]);
     a230 = in->q_all[12];
-    w[16] = cosf(a230);
-    w[17] = sinf(a230);
+    uvmsf_sincos(a230, &w[17], &w[16]);
     w[18] = -1.0f;
     out->constraint_jacobian[0][0] = w[18];
     out->constraint_jacobian[6][0] = w[18];

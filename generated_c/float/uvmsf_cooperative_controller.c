@@ -13,6 +13,38 @@ typedef char uvmsf_cooperative_controller_in_is_packed[(sizeof(uvmsf_cooperative
 typedef char uvmsf_cooperative_controller_out_is_packed[(sizeof(uvmsf_cooperative_controller_out) == UVMSF_COOPERATIVE_CONTROLLER_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 3 chunk(s) of at
  * most 600 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -53,34 +85,24 @@ void uvmsf_cooperative_controller_eval_0(const uvmsf_cooperative_controller_in *
     (void)out;
     a14 = in->q_all[6];
     a21 = in->q_all[5];
-    a22 = cosf(a21);
+    uvmsf_sincos(a21, &a110, &a22);
     a23 = in->q_all[4];
-    w[0] = cosf(a23);
+    uvmsf_sincos(a23, &w[5], &w[0]);
     a28 = in->q_all[12];
-    a29 = cosf(a28);
-    a32 = sinf(a28);
-    a38 = cosf(a14);
+    uvmsf_sincos(a28, &a32, &a29);
+    uvmsf_sincos(a14, &a45, &a38);
     w[1] = in->q_all[7];
-    a43 = cosf(w[1]);
-    a45 = sinf(a14);
-    a46 = sinf(w[1]);
+    uvmsf_sincos(w[1], &a46, &a43);
     w[2] = in->q_all[8];
-    w[3] = cosf(w[2]);
-    w[4] = sinf(w[2]);
+    uvmsf_sincos(w[2], &w[4], &w[3]);
     a92 = in->q_all[9];
-    a93 = cosf(a92);
+    uvmsf_sincos(a92, &a97, &a93);
     a94 = in->q_all[10];
-    a95 = cosf(a94);
-    a97 = sinf(a92);
-    a98 = sinf(a94);
+    uvmsf_sincos(a94, &a98, &a95);
     a101 = in->q_all[11];
-    a102 = cosf(a101);
-    w[5] = sinf(a23);
+    uvmsf_sincos(a101, &w[8], &a102);
     a107 = in->q_all[3];
-    w[6] = sinf(a107);
-    a110 = sinf(a21);
-    w[7] = cosf(a107);
-    w[8] = sinf(a101);
+    uvmsf_sincos(a107, &w[6], &w[7]);
     w[9] = 1.0f;
     a1 = in->mode;
     a2 = (float)(a1 == w[9]);

@@ -13,6 +13,38 @@ typedef char uvmsf_disturbance_observer_in_is_packed[(sizeof(uvmsf_disturbance_o
 typedef char uvmsf_disturbance_observer_out_is_packed[(sizeof(uvmsf_disturbance_observer_out) == UVMSF_DISTURBANCE_OBSERVER_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 27 chunk(s) of at
  * most 250 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -67,51 +99,45 @@ void uvmsf_disturbance_observer_eval_0(const uvmsf_disturbance_observer_in *rest
     a11 = -a10;
     w[5] = expf(a11);
     a14 = in->q_all[5];
-    w[6] = cosf(a14);
+    uvmsf_sincos(a14, &w[11], &w[6]);
     a16 = in->q_all[4];
-    w[7] = sinf(a16);
+    uvmsf_sincos(a16, &w[7], &w[53]);
     w[8] = w[6] * w[7];
     a19 = in->q_all[3];
-    w[9] = sinf(a19);
+    uvmsf_sincos(a19, &w[9], &w[12]);
     w[10] = w[8] * w[9];
-    w[11] = sinf(a14);
-    w[12] = cosf(a19);
     w[13] = w[11] * w[12];
     w[14] = w[10] - w[13];
     w[15] = 0.0625f;
     w[16] = 0.707106769f;
     a28 = in->q_all[12];
-    w[17] = cosf(a28);
+    uvmsf_sincos(a28, &w[20], &w[17]);
     w[18] = w[16] * w[17];
     w[19] = -0.707106769f;
-    w[20] = sinf(a28);
     a33 = w[19] * w[20];
     w[21] = w[18] - a33;
     a35 = w[15] * w[21];
     w[22] = 0.200000003f;
     w[23] = 0.349999994f;
     a38 = in->q_all[6];
-    w[24] = cosf(a38);
+    uvmsf_sincos(a38, &w[28], &w[24]);
     w[25] = w[23] * w[24];
     a41 = w[22] + w[25];
     w[26] = 0.25f;
     a43 = in->q_all[7];
-    w[27] = cosf(a43);
+    uvmsf_sincos(a43, &w[29], &w[27]);
     a45 = w[24] * w[27];
-    w[28] = sinf(a38);
-    w[29] = sinf(a43);
     a48 = w[28] * w[29];
     w[30] = a45 - a48;
     w[31] = w[26] * w[30];
     a51 = a41 + w[31];
     w[32] = 0.287999988f;
     a53 = in->q_all[8];
-    w[33] = cosf(a53);
+    uvmsf_sincos(a53, &w[35], &w[33]);
     a55 = w[30] * w[33];
     a56 = w[24] * w[29];
     a57 = w[28] * w[27];
     w[34] = a56 + a57;
-    w[35] = sinf(a53);
     a60 = w[34] * w[35];
     w[36] = a55 - a60;
     a62 = w[32] * w[36];
@@ -145,19 +171,16 @@ void uvmsf_disturbance_observer_eval_0(const uvmsf_disturbance_observer_in *rest
     a90 = w[47] * w[51];
     a91 = a73 + a90;
     w[52] = a35 + a91;
-    w[53] = cosf(a16);
     w[54] = w[6] * w[53];
     a95 = in->q_all[9];
-    w[55] = cosf(a95);
+    uvmsf_sincos(a95, &w[57], &w[55]);
     a97 = in->q_all[10];
-    w[56] = cosf(a97);
+    uvmsf_sincos(a97, &w[58], &w[56]);
     a99 = w[55] * w[56];
-    w[57] = sinf(a95);
-    w[58] = sinf(a97);
     a102 = w[57] * w[58];
     w[59] = a99 - a102;
     a104 = in->q_all[11];
-    w[60] = cosf(a104);
+    uvmsf_sincos(a104, &w[69], &w[60]);
     w[61] = w[59] * w[60];
     a107 = w[54] * w[61];
     w[62] = w[57] * w[56];
@@ -169,7 +192,6 @@ void uvmsf_disturbance_observer_eval_0(const uvmsf_disturbance_observer_in *rest
     w[66] = w[11] * w[9];
     w[67] = w[8] * w[12];
     w[68] = w[66] + w[67];
-    w[69] = sinf(a104);
     a118 = w[68] * w[69];
     w[70] = a113 - a118;
     w[71] = w[11] * w[53];

@@ -13,6 +13,38 @@ typedef char uvmsf_n_hat_in_is_packed[(sizeof(uvmsf_n_hat_in) == UVMSF_N_HAT_N_I
 typedef char uvmsf_n_hat_out_is_packed[(sizeof(uvmsf_n_hat_out) == UVMSF_N_HAT_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 23 chunk(s) of at
  * most 250 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -54,35 +86,25 @@ void uvmsf_n_hat_eval_0(const uvmsf_n_hat_in *restrict in, uvmsf_n_hat_out *rest
         a212, a224, a228, a230, a232, a233, a235, a239;
     (void)out;
     a0 = in->q_all[5];
-    w[0] = cosf(a0);
+    uvmsf_sincos(a0, &w[17], &w[0]);
     a2 = in->q_all[4];
-    w[1] = cosf(a2);
+    uvmsf_sincos(a2, &w[15], &w[1]);
     a7 = in->q_all[12];
-    w[2] = cosf(a7);
-    w[3] = sinf(a7);
+    uvmsf_sincos(a7, &w[3], &w[2]);
     a17 = in->q_all[6];
-    w[4] = cosf(a17);
+    uvmsf_sincos(a17, &w[6], &w[4]);
     a22 = in->q_all[7];
-    w[5] = cosf(a22);
-    w[6] = sinf(a17);
-    w[7] = sinf(a22);
+    uvmsf_sincos(a22, &w[7], &w[5]);
     a32 = in->q_all[8];
-    w[8] = cosf(a32);
-    w[9] = sinf(a32);
+    uvmsf_sincos(a32, &w[9], &w[8]);
     a72 = in->q_all[9];
-    w[10] = cosf(a72);
+    uvmsf_sincos(a72, &w[12], &w[10]);
     a74 = in->q_all[10];
-    w[11] = cosf(a74);
-    w[12] = sinf(a72);
-    w[13] = sinf(a74);
+    uvmsf_sincos(a74, &w[13], &w[11]);
     a81 = in->q_all[11];
-    w[14] = cosf(a81);
-    w[15] = sinf(a2);
+    uvmsf_sincos(a81, &w[19], &w[14]);
     a87 = in->q_all[3];
-    w[16] = sinf(a87);
-    w[17] = sinf(a0);
-    w[18] = cosf(a87);
-    w[19] = sinf(a81);
+    uvmsf_sincos(a87, &w[16], &w[18]);
     w[20] = w[0] * w[1];
     w[21] = 0.0625f;
     w[22] = 0.707106769f;

@@ -13,6 +13,38 @@ typedef char uvmsf_trajectory_step_in_is_packed[(sizeof(uvmsf_trajectory_step_in
 typedef char uvmsf_trajectory_step_out_is_packed[(sizeof(uvmsf_trajectory_step_out) == UVMSF_TRAJECTORY_STEP_N_OUT * sizeof(float)) ? 1 : -1];
 
 /*
+ * sin and cos of one argument with one range reduction (the float backend pairs every sin and cos
+ * of the same operand: codegen/emitter.py sincos_pairs). Why: newlib's sinf and cosf reduce the
+ * argument twice and, as calls, make the compiler spill every live float register; inlined, a
+ * pair costs about a quarter of the two calls on a Cortex-M4F. Cody-Waite reduction by pi/2 in
+ * three parts (exact products for |q| < 2^13), Cephes' minimax polynomials on [-pi/4, pi/4];
+ * within 2 ulp of the exact values for |x| <= 8192 (tests/test_codegen_sincos.py). Larger,
+ * infinite and NaN arguments go to libm.
+ */
+static inline void uvmsf_sincos(float x, float *restrict s, float *restrict c)
+{
+    if (!(fabsf(x) <= 8192.0f)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    const int q = (int)(x * 0.636619747f + (x < 0.0f ? -0.5f : 0.5f));
+    const float y = (float)q;
+    const float r = ((x - y * 1.5703125f) - y * 4.83751297e-4f) - y * 7.54979013e-8f;
+    const float z = r * r;
+    const float sr = r + r * z * (-1.66666552e-1f + z * (8.33216123e-3f + z * -1.95152956e-4f));
+    const float cr = 1.0f - 0.5f * z
+                     + z * z * (4.16666456e-2f + z * (-1.38873165e-3f + z * 2.44331568e-5f));
+    /* quadrant n = q mod 4 (two's complement: also for q < 0): (s, c) = (sr, cr), (cr, -sr),
+       (-sr, -cr), (-cr, sr) */
+    const unsigned n = (unsigned)q;
+    const float sa = (n & 1u) ? cr : sr;
+    const float ca = (n & 1u) ? sr : cr;
+    *s = (n & 2u) ? -sa : sa;
+    *c = ((n + 1u) & 2u) ? -ca : ca;
+}
+
+/*
  * The CasADi SX algorithm, one statement per instruction, in 17 chunk(s) of at
  * most 250 instructions (libm calls on inputs first). Values used within one chunk
  * are locals a<k>; values that cross a chunk boundary live in the caller's work vector w. The
@@ -57,37 +89,33 @@ void uvmsf_trajectory_step_eval_0(const uvmsf_trajectory_step_in *restrict in, u
     w[4] = 0.0625f;
     w[5] = 0.707106769f;
     w[6] = in->q_all_d[12];
-    a11 = cosf(w[6]);
+    uvmsf_sincos(w[6], &a14, &a11);
     w[7] = w[5] * a11;
     w[8] = -0.707106769f;
-    a14 = sinf(w[6]);
     a15 = w[8] * a14;
     w[9] = w[7] - a15;
     a17 = w[4] * w[9];
     w[10] = 0.200000003f;
     w[11] = 0.349999994f;
     w[12] = in->q_all_d[6];
-    a21 = cosf(w[12]);
+    uvmsf_sincos(w[12], &a28, &a21);
     w[13] = w[11] * a21;
     a23 = w[10] + w[13];
     w[14] = 0.25f;
     w[15] = in->q_all_d[7];
-    a26 = cosf(w[15]);
+    uvmsf_sincos(w[15], &a29, &a26);
     a27 = a21 * a26;
-    a28 = sinf(w[12]);
-    a29 = sinf(w[15]);
     a30 = a28 * a29;
     w[16] = a27 - a30;
     w[17] = w[14] * w[16];
     a33 = a23 + w[17];
     w[18] = 0.287999988f;
     w[19] = in->q_all_d[8];
-    w[20] = cosf(w[19]);
+    uvmsf_sincos(w[19], &w[22], &w[20]);
     a37 = w[16] * w[20];
     a38 = a21 * a29;
     a39 = a28 * a26;
     w[21] = a38 + a39;
-    w[22] = sinf(w[19]);
     a42 = w[21] * w[22];
     w[23] = a37 - a42;
     a44 = w[18] * w[23];
@@ -122,30 +150,25 @@ void uvmsf_trajectory_step_eval_0(const uvmsf_trajectory_step_in *restrict in, u
     a73 = a55 + a72;
     w[35] = a17 + a73;
     w[36] = in->q_all_d[5];
-    w[37] = cosf(w[36]);
+    uvmsf_sincos(w[36], &w[52], &w[37]);
     w[38] = in->q_all_d[4];
-    w[39] = cosf(w[38]);
+    uvmsf_sincos(w[38], &w[47], &w[39]);
     w[40] = w[37] * w[39];
     w[41] = in->q_all_d[9];
-    a81 = cosf(w[41]);
+    uvmsf_sincos(w[41], &a85, &a81);
     w[42] = in->q_all_d[10];
-    a83 = cosf(w[42]);
+    uvmsf_sincos(w[42], &a86, &a83);
     a84 = a81 * a83;
-    a85 = sinf(w[41]);
-    a86 = sinf(w[42]);
     a87 = a85 * a86;
     w[43] = a84 - a87;
     w[44] = in->q_all_d[11];
-    w[45] = cosf(w[44]);
+    uvmsf_sincos(w[44], &w[63], &w[45]);
     w[46] = w[43] * w[45];
     a92 = w[40] * w[46];
-    w[47] = sinf(w[38]);
     w[48] = w[37] * w[47];
     w[49] = in->q_all_d[3];
-    w[50] = sinf(w[49]);
+    uvmsf_sincos(w[49], &w[50], &w[53]);
     w[51] = w[48] * w[50];
-    w[52] = sinf(w[36]);
-    w[53] = cosf(w[49]);
     w[54] = w[52] * w[53];
     w[55] = w[51] - w[54];
     w[56] = a85 * a83;
@@ -157,7 +180,6 @@ void uvmsf_trajectory_step_eval_0(const uvmsf_trajectory_step_in *restrict in, u
     w[60] = w[52] * w[50];
     w[61] = w[48] * w[53];
     w[62] = w[60] + w[61];
-    w[63] = sinf(w[44]);
     a112 = w[62] * w[63];
     a113 = a107 - a112;
     w[64] = w[52] * w[39];
@@ -1077,25 +1099,22 @@ void uvmsf_trajectory_step_eval_3(const uvmsf_trajectory_step_in *restrict in, u
     a972 = w[131] * w[119];
     a973 = (w[3] == 0.0f ? 0.0f : a972);
     a974 = w[6] + a973;
-    w[116] = cosf(a974);
+    uvmsf_sincos(a974, &w[109], &w[116]);
     w[115] = w[5] * w[116];
-    w[109] = sinf(a974);
     a978 = w[8] * w[109];
     w[102] = w[115] - a978;
     w[101] = w[4] * w[102];
     a981 = w[131] * w[143];
     a982 = (w[3] == 0.0f ? 0.0f : a981);
     a983 = w[12] + a982;
-    w[100] = cosf(a983);
+    uvmsf_sincos(a983, &w[32], &w[100]);
     w[98] = w[11] * w[100];
     w[96] = w[10] + w[98];
     a987 = w[131] * w[136];
     a988 = (w[3] == 0.0f ? 0.0f : a987);
     a989 = w[15] + a988;
-    w[95] = cosf(a989);
+    uvmsf_sincos(a989, &w[31], &w[95]);
     w[33] = w[100] * w[95];
-    w[32] = sinf(a983);
-    w[31] = sinf(a989);
     w[29] = w[32] * w[31];
     w[28] = w[33] - w[29];
     w[27] = w[14] * w[28];
@@ -1123,12 +1142,11 @@ void uvmsf_trajectory_step_eval_4(const uvmsf_trajectory_step_in *restrict in, u
     a998 = w[131] * w[132];
     a999 = (w[3] == 0.0f ? 0.0f : a998);
     a1000 = w[19] + a999;
-    w[56] = cosf(a1000);
+    uvmsf_sincos(a1000, &w[84], &w[56]);
     a1002 = w[28] * w[56];
     a1003 = w[100] * w[31];
     a1004 = w[32] * w[95];
     w[68] = a1003 + a1004;
-    w[84] = sinf(a1000);
     a1007 = w[68] * w[84];
     w[89] = a1002 - a1007;
     a1009 = w[18] * w[89];
@@ -1170,7 +1188,7 @@ void uvmsf_trajectory_step_eval_4(const uvmsf_trajectory_step_in *restrict in, u
     a1045 = w[131] * w[135];
     a1046 = (w[3] == 0.0f ? 0.0f : a1045);
     a1047 = w[36] + a1046;
-    w[134] = cosf(a1047);
+    uvmsf_sincos(a1047, &w[7], &w[134]);
     w[133] = w[134] * w[39];
     a1050 = w[152] * w[143];
     a1051 = w[88] * w[136];
@@ -1181,7 +1199,7 @@ void uvmsf_trajectory_step_eval_4(const uvmsf_trajectory_step_in *restrict in, u
     a1056 = -a1055;
     a1057 = (w[3] == 0.0f ? 0.0f : a1056);
     a1058 = w[41] + a1057;
-    a1059 = cosf(a1058);
+    uvmsf_sincos(a1058, &a1071, &a1059);
     a1060 = w[155] * w[143];
     a1061 = w[93] * w[136];
     a1062 = a1060 + a1061;
@@ -1191,10 +1209,8 @@ void uvmsf_trajectory_step_eval_4(const uvmsf_trajectory_step_in *restrict in, u
     a1066 = -a1065;
     a1067 = (w[3] == 0.0f ? 0.0f : a1066);
     a1068 = w[42] + a1067;
-    a1069 = cosf(a1068);
+    uvmsf_sincos(a1068, &a1072, &a1069);
     a1070 = a1059 * a1069;
-    a1071 = sinf(a1058);
-    a1072 = sinf(a1068);
     a1073 = a1071 * a1072;
     w[117] = a1070 - a1073;
     a1075 = w[156] * w[143];
@@ -1206,12 +1222,11 @@ void uvmsf_trajectory_step_eval_4(const uvmsf_trajectory_step_in *restrict in, u
     a1081 = -a1080;
     a1082 = (w[3] == 0.0f ? 0.0f : a1081);
     a1083 = w[44] + a1082;
-    w[86] = cosf(a1083);
+    uvmsf_sincos(a1083, &w[22], &w[86]);
     w[85] = w[117] * w[86];
     a1086 = w[133] * w[85];
     a1087 = w[134] * w[47];
     a1088 = a1087 * w[50];
-    w[7] = sinf(a1047);
     a1090 = w[7] * w[53];
     w[9] = a1088 - a1090;
     w[13] = a1071 * a1069;
@@ -1223,7 +1238,6 @@ void uvmsf_trajectory_step_eval_4(const uvmsf_trajectory_step_in *restrict in, u
     a1098 = w[7] * w[50];
     a1099 = a1087 * w[53];
     w[21] = a1098 + a1099;
-    w[22] = sinf(a1083);
     a1102 = w[21] * w[22];
     a1103 = a1097 - a1102;
     w[23] = w[7] * w[39];
@@ -2133,25 +2147,22 @@ void uvmsf_trajectory_step_eval_7(const uvmsf_trajectory_step_in *restrict in, u
     a1947 = w[131] * w[188];
     a1948 = (w[124] == 0.0f ? 0.0f : a1947);
     a1949 = w[6] + a1948;
-    w[107] = cosf(a1949);
+    uvmsf_sincos(a1949, &w[93], &w[107]);
     w[103] = w[5] * w[107];
-    w[93] = sinf(a1949);
     a1953 = w[8] * w[93];
     w[88] = w[103] - a1953;
     w[55] = w[4] * w[88];
     a1956 = w[131] * w[197];
     a1957 = (w[124] == 0.0f ? 0.0f : a1956);
     a1958 = w[12] + a1957;
-    w[156] = cosf(a1958);
+    uvmsf_sincos(a1958, &w[101], &w[156]);
     w[155] = w[11] * w[156];
     a1961 = w[10] + w[155];
     a1962 = w[131] * w[194];
     a1963 = (w[124] == 0.0f ? 0.0f : a1962);
     a1964 = w[15] + a1963;
-    w[152] = cosf(a1964);
+    uvmsf_sincos(a1964, &w[100], &w[152]);
     w[116] = w[156] * w[152];
-    w[101] = sinf(a1958);
-    w[100] = sinf(a1964);
     w[95] = w[101] * w[100];
     w[33] = w[116] - w[95];
     w[31] = w[14] * w[33];
@@ -2159,12 +2170,11 @@ void uvmsf_trajectory_step_eval_7(const uvmsf_trajectory_step_in *restrict in, u
     a1973 = w[131] * w[192];
     a1974 = (w[124] == 0.0f ? 0.0f : a1973);
     a1975 = w[19] + a1974;
-    w[29] = cosf(a1975);
+    uvmsf_sincos(a1975, &w[175], &w[29]);
     a1977 = w[33] * w[29];
     w[180] = w[156] * w[100];
     w[177] = w[101] * w[152];
     w[176] = w[180] + w[177];
-    w[175] = sinf(a1975);
     a1982 = w[176] * w[175];
     w[173] = a1977 - a1982;
     a1984 = w[18] * w[173];
@@ -2226,7 +2236,7 @@ void uvmsf_trajectory_step_eval_8(const uvmsf_trajectory_step_in *restrict in, u
     a2020 = w[131] * w[179];
     a2021 = (w[124] == 0.0f ? 0.0f : a2020);
     a2022 = w[36] + a2021;
-    a2023 = cosf(a2022);
+    uvmsf_sincos(a2022, &w[189], &a2023);
     w[185] = a2023 * w[39];
     a2025 = w[199] * w[197];
     a2026 = w[164] * w[194];
@@ -2237,7 +2247,7 @@ void uvmsf_trajectory_step_eval_8(const uvmsf_trajectory_step_in *restrict in, u
     a2031 = -a2030;
     a2032 = (w[124] == 0.0f ? 0.0f : a2031);
     a2033 = w[41] + a2032;
-    a2034 = cosf(a2033);
+    uvmsf_sincos(a2033, &a2046, &a2034);
     a2035 = w[200] * w[197];
     a2036 = w[167] * w[194];
     a2037 = a2035 + a2036;
@@ -2247,10 +2257,8 @@ void uvmsf_trajectory_step_eval_8(const uvmsf_trajectory_step_in *restrict in, u
     a2041 = -a2040;
     a2042 = (w[124] == 0.0f ? 0.0f : a2041);
     a2043 = w[42] + a2042;
-    a2044 = cosf(a2043);
+    uvmsf_sincos(a2043, &a2047, &a2044);
     a2045 = a2034 * a2044;
-    a2046 = sinf(a2033);
-    a2047 = sinf(a2043);
     a2048 = a2046 * a2047;
     w[195] = a2045 - a2048;
     a2050 = w[201] * w[197];
@@ -2262,12 +2270,11 @@ void uvmsf_trajectory_step_eval_8(const uvmsf_trajectory_step_in *restrict in, u
     a2056 = -a2055;
     a2057 = (w[124] == 0.0f ? 0.0f : a2056);
     a2058 = w[44] + a2057;
-    w[191] = cosf(a2058);
+    uvmsf_sincos(a2058, &w[32], &w[191]);
     w[190] = w[195] * w[191];
     a2061 = w[185] * w[190];
     a2062 = a2023 * w[47];
     a2063 = a2062 * w[50];
-    w[189] = sinf(a2022);
     a2065 = w[189] * w[53];
     w[57] = a2063 - a2065;
     w[52] = a2046 * a2044;
@@ -2279,7 +2286,6 @@ void uvmsf_trajectory_step_eval_8(const uvmsf_trajectory_step_in *restrict in, u
     a2073 = w[189] * w[50];
     a2074 = a2062 * w[53];
     w[96] = a2073 + a2074;
-    w[32] = sinf(a2058);
     a2077 = w[96] * w[32];
     a2078 = a2072 - a2077;
     w[181] = w[189] * w[39];
@@ -3155,23 +3161,19 @@ void uvmsf_trajectory_step_eval_11(const uvmsf_trajectory_step_in *restrict in, 
     a2893 = w[0] * w[218];
     a2894 = (w[124] == 0.0f ? 0.0f : a2893);
     a2895 = w[6] + a2894;
-    w[217] = cosf(a2895);
-    w[214] = sinf(a2895);
+    uvmsf_sincos(a2895, &w[214], &w[217]);
     a2902 = w[0] * w[221];
     a2903 = (w[124] == 0.0f ? 0.0f : a2902);
     a2904 = w[12] + a2903;
-    w[213] = cosf(a2904);
+    uvmsf_sincos(a2904, &w[211], &w[213]);
     a2908 = w[0] * w[220];
     a2909 = (w[124] == 0.0f ? 0.0f : a2908);
     a2910 = w[15] + a2909;
-    w[212] = cosf(a2910);
-    w[211] = sinf(a2904);
-    w[210] = sinf(a2910);
+    uvmsf_sincos(a2910, &w[210], &w[212]);
     a2919 = w[0] * w[219];
     a2920 = (w[124] == 0.0f ? 0.0f : a2919);
     a2921 = w[19] + a2920;
-    w[131] = cosf(a2921);
-    w[182] = sinf(a2921);
+    uvmsf_sincos(a2921, &w[182], &w[131]);
     a2961 = a2738 * w[221];
     a2962 = w[206] * w[220];
     a2963 = a2961 + a2962;
@@ -3180,7 +3182,7 @@ void uvmsf_trajectory_step_eval_11(const uvmsf_trajectory_step_in *restrict in, 
     a2966 = w[0] * w[169];
     a2967 = (w[124] == 0.0f ? 0.0f : a2966);
     a2968 = w[36] + a2967;
-    w[26] = cosf(a2968);
+    uvmsf_sincos(a2968, &w[100], &w[26]);
     a2971 = a2762 * w[221];
     a2972 = w[91] * w[220];
     a2973 = a2971 + a2972;
@@ -3190,7 +3192,7 @@ void uvmsf_trajectory_step_eval_11(const uvmsf_trajectory_step_in *restrict in, 
     a2977 = -a2976;
     a2978 = (w[124] == 0.0f ? 0.0f : a2977);
     a2979 = w[41] + a2978;
-    w[201] = cosf(a2979);
+    uvmsf_sincos(a2979, &w[107], &w[201]);
     a2981 = a2755 * w[221];
     a2982 = w[134] * w[220];
     a2983 = a2981 + a2982;
@@ -3200,9 +3202,7 @@ void uvmsf_trajectory_step_eval_11(const uvmsf_trajectory_step_in *restrict in, 
     a2987 = -a2986;
     a2988 = (w[124] == 0.0f ? 0.0f : a2987);
     a2989 = w[42] + a2988;
-    w[199] = cosf(a2989);
-    w[107] = sinf(a2979);
-    w[55] = sinf(a2989);
+    uvmsf_sincos(a2989, &w[55], &w[199]);
     a2996 = a2750 * w[221];
     a2997 = w[147] * w[220];
     a2998 = a2996 + a2997;
@@ -3212,9 +3212,7 @@ void uvmsf_trajectory_step_eval_11(const uvmsf_trajectory_step_in *restrict in, 
     a3002 = -a3001;
     a3003 = (w[124] == 0.0f ? 0.0f : a3002);
     a3004 = w[44] + a3003;
-    w[101] = cosf(a3004);
-    w[100] = sinf(a2968);
-    w[95] = sinf(a3004);
+    uvmsf_sincos(a3004, &w[95], &w[101]);
     w[177] = in->q_all_d[0];
     a2 = 6.0f;
     w[170] = w[0] / a2;

@@ -124,6 +124,11 @@ typedef struct uvms_bus_descriptor {
     { 0x231u, 8u, UVMS_MSG_VEHICLE_THRUSTER_SERVO, UVMS_BUS_CLASS_SIM, 0u, 0u, UVMS_BUS_NODE_VEHICLE, UVMS_BUS_NODE_SIM, 1u, 2u }, /* VehicleThrusterServo */ \
 }
 
+/** Initialiser of a uint8_t array indexed by uvms_msg_kind: the row of the kind's first message
+ *  in UVMS_BUS_MESSAGE_TABLE. A kind's rows are consecutive with consecutive nodes (the
+ *  generator checks it), so (kind, node) -> row is O(1): first row + node - its node. */
+#define UVMS_BUS_KIND_FIRST_ROW { 0u, 3u, 6u, 9u, 12u, 15u, 18u, 21u, 22u, 23u, 24u, 25u, 26u, 27u, 28u, 29u, 30u, 31u, 32u, 38u, 44u, 45u }
+
 /* JointEnable: dlc 2, bus arm, event. */
 #define UVMS_BUS_JOINT_ENABLE_DLC 2u
 #define UVMS_BUS_JOINT_ENABLE_ENABLE_RAW_MIN 0u

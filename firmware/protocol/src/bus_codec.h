@@ -10,6 +10,17 @@
 void uvms_bus_decode_payload(const uvms_bus_descriptor *d, const fw_can_frame *f,
                              uvms_bus_msg *m);
 
+/** uvms_bus_pack with the descriptor @p d already known (NULL: refused, out zeroed): the
+ *  receive check re-encodes a frame as the message its id names, without a second lookup. */
+uvms_tx_status uvms_bus_pack_as(const uvms_bus_descriptor *d, fw_bus bus,
+                                const uvms_bus_msg *msg, uint8_t counter, fw_can_frame *out);
+
+/** True when @p msg encodes, as message @p d with its own counter, to exactly the bytes of @p f
+ *  apart from the CRC byte data[0] (the receiver checked that one already: the CRC is a
+ *  function of the id and data[1..dlc), so it is not computed a second time). */
+bool uvms_bus_reencodes_as(const uvms_bus_descriptor *d, fw_bus bus, const uvms_bus_msg *msg,
+                           const fw_can_frame *f);
+
 /** Index of @p d in uvms_bus_table(). */
 unsigned uvms_bus_index(const uvms_bus_descriptor *d);
 

@@ -35,16 +35,27 @@ const uvms_bus_descriptor *uvms_bus_find(uint32_t id)
     return 0;
 }
 
+/* Row of each kind's first message: a kind's rows are consecutive with consecutive nodes
+ * (codegen/protocol.py first_rows checks it), so the lookup is O(1). It was a scan of the
+ * table, about 100 instructions per frame sent and per frame received (re-encoding check). */
+static const uint8_t k_first_row[UVMS_MSG_KIND_COUNT] = UVMS_BUS_KIND_FIRST_ROW;
+
 const uvms_bus_descriptor *uvms_bus_lookup(uvms_msg_kind kind, uint8_t node)
 {
     unsigned i;
-    for (i = 0; i < UVMS_BUS_N_MESSAGES; ++i) {
-        const uvms_bus_descriptor *d = &k_table[i];
-        if (d->kind == (uint8_t)kind && (!d->per_node || d->node == node)) {
-            return d;
+    if ((unsigned)kind >= (unsigned)UVMS_MSG_KIND_COUNT) {
+        return 0;
+    }
+    i = k_first_row[kind];
+    if (k_table[i].per_node) {
+        /* unsigned: a node below the first wraps to a row the kind check refuses */
+        i += (unsigned)node - (unsigned)k_table[i].node;
+        if (i >= UVMS_BUS_N_MESSAGES || k_table[i].kind != (uint8_t)kind ||
+            k_table[i].node != node) {
+            return 0;
         }
     }
-    return 0;
+    return &k_table[i];
 }
 
 unsigned uvms_bus_index(const uvms_bus_descriptor *d)
@@ -570,9 +581,9 @@ void uvms_bus_decode_payload(const uvms_bus_descriptor *d, const fw_can_frame *f
 
 /* ------------------------------------------------------------------ frames */
 
-/* uvms_bus_pack with the descriptor already looked up (NULL: refused). */
-static uvms_tx_status pack_frame(const uvms_bus_descriptor *d, fw_bus bus,
-                                 const uvms_bus_msg *msg, uint8_t counter, fw_can_frame *out)
+/* uvms_bus_pack_as without the CRC: id, dlc, payload and counter only (data[0] stays 0). */
+static uvms_tx_status pack_unsealed(const uvms_bus_descriptor *d, fw_bus bus,
+                                    const uvms_bus_msg *msg, uint8_t counter, fw_can_frame *out)
 {
     uvms_tx_status st;
     memset(out, 0, sizeof(*out));
@@ -586,8 +597,27 @@ static uvms_tx_status pack_frame(const uvms_bus_descriptor *d, fw_bus bus,
     }
     out->id = d->id;
     out->dlc = d->dlc;
-    uvms_e2e_seal(out, counter);
+    out->data[1] = (uint8_t)((out->data[1] & 0xF0u) | (counter & 0x0Fu));
     return st;
+}
+
+uvms_tx_status uvms_bus_pack_as(const uvms_bus_descriptor *d, fw_bus bus,
+                                const uvms_bus_msg *msg, uint8_t counter, fw_can_frame *out)
+{
+    uvms_tx_status st = pack_unsealed(d, bus, msg, counter, out);
+    if (UVMS_TX_SENT(st)) {
+        uvms_e2e_seal(out, counter);
+    }
+    return st;
+}
+
+bool uvms_bus_reencodes_as(const uvms_bus_descriptor *d, fw_bus bus, const uvms_bus_msg *msg,
+                           const fw_can_frame *f)
+{
+    fw_can_frame again;
+    uvms_tx_status st = pack_unsealed(d, bus, msg, msg->counter, &again);
+    return st == UVMS_TX_OK && again.id == f->id && again.dlc == f->dlc && f->dlc >= 1u &&
+           memcmp(&again.data[1], &f->data[1], (size_t)f->dlc - 1u) == 0;
 }
 
 uvms_tx_status uvms_bus_pack(fw_bus bus, const uvms_bus_msg *msg, uint8_t counter,
@@ -600,7 +630,7 @@ uvms_tx_status uvms_bus_pack(fw_bus bus, const uvms_bus_msg *msg, uint8_t counte
         memset(out, 0, sizeof(*out));
         return UVMS_TX_INVALID;
     }
-    return pack_frame(uvms_bus_lookup(msg->kind, msg->node), bus, msg, counter, out);
+    return uvms_bus_pack_as(uvms_bus_lookup(msg->kind, msg->node), bus, msg, counter, out);
 }
 
 void uvms_bus_tx_init(uvms_bus_tx *tx)
@@ -622,10 +652,10 @@ uvms_tx_status uvms_bus_encode(uvms_bus_tx *tx, fw_bus bus, const uvms_bus_msg *
     }
     d = uvms_bus_lookup(msg->kind, msg->node);
     if (d == 0) {
-        return pack_frame(d, bus, msg, 0u, out); /* the same refusal, out zeroed */
+        return uvms_bus_pack_as(d, bus, msg, 0u, out); /* the same refusal, out zeroed */
     }
     i = uvms_bus_index(d);
-    st = pack_frame(d, bus, msg, tx->next[bus][i], out);
+    st = uvms_bus_pack_as(d, bus, msg, tx->next[bus][i], out);
     if (UVMS_TX_SENT(st)) {
         tx->next[bus][i] = (uint8_t)((tx->next[bus][i] + 1u) % UVMS_E2E_COUNTER_MODULO);
     }

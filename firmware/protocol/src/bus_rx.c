@@ -99,8 +99,6 @@ static uvms_rx_result check(uvms_bus_rx *rx, fw_bus bus, const fw_can_frame *f,
     const uvms_bus_descriptor *d;
     unsigned i;
     uvms_bus_msg m;
-    fw_can_frame again;
-    uvms_tx_status st;
     if (f == 0 || out == 0 || (unsigned)bus >= (unsigned)FW_BUS_COUNT) {
         return UVMS_RX_BAD_ARGUMENT;
     }
@@ -122,9 +120,7 @@ static uvms_rx_result check(uvms_bus_rx *rx, fw_bus bus, const fw_can_frame *f,
      * outside their range (an out-of-range float is clamped, an integer refused, by the
      * encoder), and it is the property the fuzz harness checks of every accepted frame. */
     uvms_bus_decode_payload(d, f, &m);
-    st = uvms_bus_pack(bus, &m, m.counter, &again);
-    if (st != UVMS_TX_OK || again.id != f->id || again.dlc != f->dlc ||
-        memcmp(again.data, f->data, f->dlc) != 0) {
+    if (!uvms_bus_reencodes_as(d, bus, &m, f)) {
         return UVMS_RX_BAD_CONTENT;
     }
     switch (uvms_seq_check(&rx->seq[bus][i], m.counter, d->periodic != 0u, &rx->counters.lost)) {
