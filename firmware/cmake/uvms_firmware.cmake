@@ -54,6 +54,7 @@ function(uvms_add_generated_libraries)
     target_compile_options(uvms_kernels_float PRIVATE ${UVMS_GENERATED_WARNINGS})
     if(NOT UVMS_BOARD STREQUAL "host")
         target_link_libraries(uvms_kernels_float PUBLIC m)
+        target_compile_options(uvms_kernels_float PRIVATE -ffp-contract=fast)
     else()
         target_link_libraries(uvms_kernels_float PUBLIC m)
         # The double kernels are for host-side tools (software-in-the-loop plants) only.

@@ -30,6 +30,8 @@ FUNCTION_FRAME_BUDGET = 1024  # bytes of one function's own frame
 FUNCTION_TEXT_BUDGET = 32 * 1024  # bytes of one function's code
 PERIOD_BUDGETS = {  # measured metric -> instructions allowed
     "control_period_instructions_max": 40_000,
+    # the same period with the disturbance observer as compensation source (bench_vehicle_period)
+    "observer_period_instructions_max": 40_000,
     "torque_loop_instructions_max": 4_000,
 }
 

@@ -14,6 +14,10 @@
  *     fw_bench vehicle core_period_instructions_max N        vehicle_app_period() alone
  *     fw_bench vehicle core_period_instructions_median N
  *     fw_bench vehicle arm_period_instructions N             the ARM period (kernel dry run)
+ *     fw_bench vehicle observer_period_instructions_max N    adapter + core, disturbance
+ *     fw_bench vehicle observer_period_instructions_median N   source OBSERVER (the observer
+ *     fw_bench vehicle observer_core_instructions_max N        kernel runs every period)
+ *     fw_bench vehicle observer_core_instructions_median N
  *     fw_bench vehicle stack_peak_bytes N
  *
  * (host: ..._ns instead of ..._instructions, no stack figure). */
@@ -94,7 +98,10 @@ static void metric(const char *name, const char *suffix, uint32_t v)
     fw_print("\n");
 }
 
-int main(void)
+/* ARM, START and BENCH_PERIODS periods of the task with disturbance source @p source; the
+ * sorted costs in g_cost (whole period) and g_core (vehicle_app_period), the ARM period's in
+ * *arm_cost. Returns the number of periods not RUNNING (0 expected). */
+static int run_task(uint8_t source, uint32_t *arm_cost)
 {
     static vehicle_inputs in;
     static vehicle_outputs out;
@@ -102,19 +109,21 @@ int main(void)
     static vehicle_bus_frame tx[VEHICLE_BUS_MAX_TX];
     float q0[UVMS_N_ALL];
     uint64_t t0, t1;
-    uint32_t arm_cost;
     int k, i, faults = 0;
-    platform_init();
+    memset(&in, 0, sizeof in);
     (void)vts_closed_configuration(q0);
     (void)vehicle_app_init(&g_app, NULL);
     vehicle_bus_init(&g_bus);
     uvms_bus_tx_init(&g_peer_tx);
     vts_healthy_inputs(q0, &in);
+    in.op.source_received = true;
+    in.op.disturbance_source = source;
     vts_run(&g_app, &in, 3, &out);
+    in.op.source_received = false;
     in.op.command = VEHICLE_CMD_ARM;
     t0 = platform_counter();
     vehicle_app_period(&g_app, &in, &out);
-    arm_cost = cost_since(t0);
+    *arm_cost = cost_since(t0);
     in.op.command = VEHICLE_CMD_START;
     vehicle_app_period(&g_app, &in, &out);
     for (k = 0; k < BENCH_PERIODS; ++k) {
@@ -134,21 +143,37 @@ int main(void)
         g_core[k] = cost_since(t1);
         (void)vehicle_bus_transmit(&g_bus, &out, tx);
         g_cost[k] = cost_since(t0);
-        faults += out.state != VEHICLE_STATE_RUNNING;
+        faults += out.state != VEHICLE_STATE_RUNNING || out.disturbance_source != source;
     }
     if (faults != 0) {
         fw_print("bench_vehicle_period: the task did not run (state ");
         fw_print(vehicle_state_name(out.state));
         fw_print(")\n");
-        return 1;
     }
     sort(g_cost, BENCH_PERIODS);
     sort(g_core, BENCH_PERIODS);
+    return faults;
+}
+
+int main(void)
+{
+    uint32_t arm_cost, arm_observer;
+    platform_init();
+    if (run_task((uint8_t)VEHICLE_DISTURBANCE_ZERO, &arm_cost) != 0) {
+        return 1;
+    }
     metric("control_period", "_max", g_cost[BENCH_PERIODS - 1]);
     metric("control_period", "_median", g_cost[BENCH_PERIODS / 2]);
     metric("core_period", "_max", g_core[BENCH_PERIODS - 1]);
     metric("core_period", "_median", g_core[BENCH_PERIODS / 2]);
     metric("arm_period", "", arm_cost);
+    if (run_task((uint8_t)VEHICLE_DISTURBANCE_OBSERVER, &arm_observer) != 0) {
+        return 1;
+    }
+    metric("observer_period", "_max", g_cost[BENCH_PERIODS - 1]);
+    metric("observer_period", "_median", g_cost[BENCH_PERIODS / 2]);
+    metric("observer_core", "_max", g_core[BENCH_PERIODS - 1]);
+    metric("observer_core", "_median", g_core[BENCH_PERIODS / 2]);
     if (platform_instructions_per_tick() != 0u) {
         fw_print("fw_bench vehicle stack_peak_bytes ");
         fw_print_uint(platform_stack_peak());

@@ -6,6 +6,9 @@
 
 /* The board's thruster outputs are the allocation's (C99: a negative array size fails). */
 typedef char vehicle_thruster_count_matches[(VEHICLE_N_THRUSTERS == THRUSTER_ALLOC_N) ? 1 : -1];
+typedef char vehicle_observer_state_matches[
+    (sizeof(((uvmsf_disturbance_observer_in *)0)->observer_state) ==
+     VEHICLE_OBSERVER_STATE * sizeof(float)) ? 1 : -1];
 
 #define FAILSAFE_BITS                                                                     \
     (VEHICLE_FAULT_JOINT_TIMEOUT | VEHICLE_FAULT_JOINT_ERROR | VEHICLE_FAULT_JOINT_HASH | \
@@ -23,6 +26,11 @@ void vehicle_config_default(vehicle_config *cfg)
     cfg->enable_refresh_periods = 50u;
     cfg->valve_iterations = 1u;
     cfg->first_valve_iterations = 8u;
+    cfg->observer_bandwidth = UVMSF_DEFAULT_OBSERVER_BANDWIDTH;
+    {
+        static const float friction[3] = UVMSF_DEFAULT_VALVE_FRICTION;
+        memcpy(cfg->valve_friction, friction, sizeof cfg->valve_friction);
+    }
 }
 
 static bool config_valid(const vehicle_config *c)
@@ -32,7 +40,11 @@ static bool config_valid(const vehicle_config *c)
            c->closure_tolerance > 0.0f && c->joint_timeout_periods > 0u &&
            c->nav_timeout_periods > 0u && c->fault_ramp_periods > 0u &&
            c->enable_refresh_periods > 0u && c->valve_iterations > 0u &&
-           c->first_valve_iterations > 0u;
+           c->first_valve_iterations > 0u && isfinite(c->observer_bandwidth) &&
+           c->observer_bandwidth > 0.0f && isfinite(c->valve_friction[0]) &&
+           c->valve_friction[0] >= 0.0f && isfinite(c->valve_friction[1]) &&
+           c->valve_friction[1] >= 0.0f && isfinite(c->valve_friction[2]) &&
+           c->valve_friction[2] > 0.0f;
 }
 
 bool vehicle_app_init(vehicle_app *app, const vehicle_config *cfg)
@@ -255,6 +267,8 @@ static void disturbance_of(const vehicle_app *app, float f_d[VEHICLE_N_BODY])
 {
     if (app->disturbance_source == VEHICLE_DISTURBANCE_MEASURED) {
         memcpy(f_d, app->f_d_measured, sizeof(float) * VEHICLE_N_BODY);
+    } else if (app->disturbance_source == VEHICLE_DISTURBANCE_OBSERVER) {
+        memcpy(f_d, app->f_d_hat, sizeof(float) * VEHICLE_N_BODY);
     } else {
         memset(f_d, 0, sizeof(float) * VEHICLE_N_BODY);
     }
@@ -420,6 +434,55 @@ static bool all_zero(const float *v, int n)
     return true;
 }
 
+/* Forget the observer: estimate 0, and its next period only takes the joint rates (the
+ * kernel's "first call" state: docs/observer.md). */
+static void observer_reset(vehicle_app *app)
+{
+    app->obs_running = false;
+    memset(app->f_d_hat, 0, sizeof app->f_d_hat);
+    memset(app->r_unexplained, 0, sizeof app->r_unexplained);
+}
+
+/* One observer period (source OBSERVER, ARMED/RUNNING/DONE), at the configuration assembled
+ * this period and with the tau_r commanded over the last one; false when the kernel failed.
+ * The first period after a reset only records the joint rates (as the Python closed loop's
+ * first tick: validation/closed_loop.py); the estimate starts from 0. */
+static bool observe(vehicle_app *app)
+{
+    uvmsf_disturbance_observer_in *oi = &app->work.io.observer.in;
+    uvmsf_disturbance_observer_out *oo = &app->work.io.observer.out;
+    int i, status;
+    if (!app->obs_running) {
+        memset(app->obs_state, 0, sizeof app->obs_state);
+        for (i = 0; i < UVMS_N_U; ++i) {
+            app->obs_state[i] = app->joints[i].rate;
+        }
+        memset(app->f_d_hat, 0, sizeof app->f_d_hat);
+        memset(app->r_unexplained, 0, sizeof app->r_unexplained);
+        app->obs_running = true;
+        return true;
+    }
+    memcpy(oi->q_all, app->q_all, sizeof oi->q_all);
+    for (i = 0; i < UVMS_N_U; ++i) {
+        oi->q_u_dot[i] = app->joints[i].rate;
+    }
+    memcpy(oi->tau_r, app->obs_tau, sizeof oi->tau_r);
+    memcpy(oi->observer_state, app->obs_state, sizeof oi->observer_state);
+    oi->dt = app->cfg.dt;
+    oi->observer_bandwidth = app->cfg.observer_bandwidth;
+    memcpy(oi->valve_friction, app->cfg.valve_friction, sizeof oi->valve_friction);
+    status = uvmsf_disturbance_observer(oi, oo, &app->work.w.observer);
+    if (status != UVMS_OK) {
+        app->kernel_status = status;
+        observer_reset(app);
+        return false;
+    }
+    memcpy(app->obs_state, oo->observer_state_next, sizeof app->obs_state);
+    memcpy(app->f_d_hat, oo->f_d_hat, sizeof app->f_d_hat);
+    memcpy(app->r_unexplained, oo->r_unexplained, sizeof app->r_unexplained);
+    return true;
+}
+
 /* RUNNING and DONE: one control step; false when a kernel failed. */
 static bool control(vehicle_app *app, vehicle_outputs *out, uint16_t *flags)
 {
@@ -535,6 +598,13 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
     }
     handle_command(app, &in->op, readiness, out, &flags);
 
+    if (active(app->state) && app->disturbance_source == VEHICLE_DISTURBANCE_OBSERVER) {
+        if (!observe(app)) {
+            enter_fault(app, VEHICLE_FAULT_KERNEL);
+        }
+    } else {
+        observer_reset(app);
+    }
     if (app->state == VEHICLE_STATE_RUNNING || app->state == VEHICLE_STATE_DONE) {
         controlled = control(app, out, &flags);
         if (!controlled) {
@@ -581,6 +651,12 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
     for (i = 0; i < VEHICLE_N_JOINTS; ++i) {
         out->telemetry.tau_r[VEHICLE_N_BODY + i] = out->joints[i].torque_nm;
     }
+    /* What acted over this period as far as the vehicle knows: the observer's next input. */
+    memcpy(app->obs_tau, out->telemetry.tau_r, sizeof app->obs_tau);
+    disturbance_of(app, out->telemetry.f_d);
+    memcpy(out->telemetry.f_d_hat, app->f_d_hat, sizeof out->telemetry.f_d_hat);
+    memcpy(out->telemetry.r_unexplained, app->r_unexplained,
+           sizeof out->telemetry.r_unexplained);
     out->telemetry.residual = isfinite(app->residual) ? app->residual : -1.0f;
     {
         float rate = (app->q_all[UVMS_IDX_VALVE] - q_v_before) / app->cfg.dt;

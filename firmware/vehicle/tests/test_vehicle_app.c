@@ -611,6 +611,190 @@ static void test_measured_disturbance_is_compensated(void)
     }
 }
 
+/* One observer period as the firmware should run it, computed here from the documented inputs
+ * (the configuration assembled this period, the joint rates received, the tau_r commanded over
+ * the period before, the parameter file's bandwidth and friction): the app's estimate must be
+ * exactly this (same kernel, same inputs). */
+static void observer_reference(const float q_all[UVMS_N_ALL], const vehicle_inputs *in,
+                               const float tau_prev[UVMS_N_R], float state[VEHICLE_OBSERVER_STATE],
+                               float f_hat[VEHICLE_N_BODY])
+{
+    static const float friction[3] = UVMSF_DEFAULT_VALVE_FRICTION;
+    static uvmsf_disturbance_observer_in oi;
+    static uvmsf_disturbance_observer_out oo;
+    static uvmsf_disturbance_observer_work ow;
+    int i;
+    memcpy(oi.q_all, q_all, sizeof oi.q_all);
+    for (i = 0; i < UVMS_N_U; ++i) {
+        oi.q_u_dot[i] = in->joints[i].rate_rad_s;
+    }
+    memcpy(oi.tau_r, tau_prev, sizeof oi.tau_r);
+    memcpy(oi.observer_state, state, sizeof oi.observer_state);
+    oi.dt = 1.0f / UVMSF_CONTROL_RATE_HZ;
+    oi.observer_bandwidth = UVMSF_DEFAULT_OBSERVER_BANDWIDTH;
+    memcpy(oi.valve_friction, friction, sizeof oi.valve_friction);
+    FW_CHECK_EQ_INT(uvmsf_disturbance_observer(&oi, &oo, &ow), UVMS_OK);
+    memcpy(state, oo.observer_state_next, sizeof oo.observer_state_next);
+    memcpy(f_hat, oo.f_d_hat, sizeof oo.f_d_hat);
+}
+
+static int same(const float *a, const float *b, int n)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if (!(a[i] == b[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Source OBSERVER: reset (estimate 0, state from the joint rates) in the ARM period; then every
+ * period the estimate of the kernel at the firmware's own inputs, in ARMED (tau 0: the filter
+ * approaches the static residual as 1 - (1 - a)^k, a = 1 - exp(-K dt)) and in RUNNING, where
+ * it is the f_d of the compensation; DISARM forgets it, the next ARM starts again from 0. */
+static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
+{
+    float state[VEHICLE_OBSERVER_STATE], f_ref[VEHICLE_N_BODY], tau_prev[UVMS_N_R];
+    float first[VEHICLE_N_BODY];
+    const float a = 1.0f - expf(-UVMSF_DEFAULT_OBSERVER_BANDWIDTH / UVMSF_CONTROL_RATE_HZ);
+    int round, k, i;
+    setup_idle();
+    g_in.op.source_received = true;
+    g_in.op.disturbance_source = VEHICLE_DISTURBANCE_OBSERVER;
+    vehicle_app_period(&g_app, &g_in, &g_out);
+    g_in.op.source_received = false;
+    FW_CHECK_EQ_INT(g_out.disturbance_source, VEHICLE_DISTURBANCE_OBSERVER);
+    for (i = 0; i < VEHICLE_N_BODY; ++i) {
+        FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f); /* IDLE: not running */
+    }
+    /* At rest with tau = 0 the residual is 0 (the model is in equilibrium there): joint rates
+     * (held, not integrated) give the damping terms of n_hat, i.e. a residual to estimate. */
+    for (i = 0; i < UVMS_N_U; ++i) {
+        g_in.joints[i].rate_rad_s = 0.05f * (float)(i + 1);
+    }
+    for (round = 0; round < 2; ++round) {
+        vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out);
+        FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_ARMED);
+        memset(state, 0, sizeof state); /* the first call's state: the rates of the ARM period */
+        for (i = 0; i < UVMS_N_U; ++i) {
+            state[i] = g_in.joints[i].rate_rad_s;
+        }
+        memcpy(tau_prev, g_out.telemetry.tau_r, sizeof tau_prev);
+        for (i = 0; i < VEHICLE_N_BODY; ++i) {
+            FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f);
+        }
+        for (k = 1; k <= 40; ++k) {
+            vehicle_app_period(&g_app, &g_in, &g_out);
+            observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
+            memcpy(tau_prev, g_out.telemetry.tau_r, sizeof tau_prev);
+            FW_CHECK(same(g_out.telemetry.f_d_hat, f_ref, VEHICLE_N_BODY));
+            if (k == 1) {
+                if (round == 0) {
+                    memcpy(first, f_ref, sizeof first);
+                } else {
+                    FW_CHECK(same(first, f_ref, VEHICLE_N_BODY)); /* nothing left of round 0 */
+                }
+            }
+        }
+        /* the low pass: f_40 = (1 - (1 - a)^40) f_meas and f_1 = a f_meas */
+        for (i = 0; i < 2; ++i) {
+            float f_meas = first[i] / a;
+            float expect = (1.0f - powf(1.0f - a, 40.0f)) * f_meas;
+            FW_CHECK(fabsf(f_meas) > 1e-3f);
+            FW_CHECK(fabsf(g_out.telemetry.f_d_hat[i] - expect) <= 1e-4f * fabsf(f_meas));
+        }
+        for (i = 2; i < VEHICLE_N_BODY; ++i) {
+            FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f);
+        }
+        if (round == 0) {
+            vts_command(&g_app, &g_in, VEHICLE_CMD_DISARM, &g_out);
+            FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_IDLE);
+            for (i = 0; i < VEHICLE_N_BODY; ++i) {
+                FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f);
+            }
+        }
+    }
+    vts_command(&g_app, &g_in, VEHICLE_CMD_START, &g_out);
+    observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
+    memcpy(tau_prev, g_out.telemetry.tau_r, sizeof tau_prev);
+    FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
+    for (k = 0; k < 100; ++k) {
+        track();
+        vehicle_app_period(&g_app, &g_in, &g_out);
+        observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
+        memcpy(tau_prev, g_out.telemetry.tau_r, sizeof tau_prev);
+        FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
+        FW_CHECK(same(g_out.telemetry.f_d_hat, f_ref, VEHICLE_N_BODY));
+        FW_CHECK(same(g_out.telemetry.f_d, f_ref, VEHICLE_N_BODY)); /* what was compensated */
+    }
+}
+
+/* The compensation uses the estimate: the same period with the estimate zeroed gives another
+ * command (vehicle-only mode: the wrench moves by exactly -f_d_hat). */
+static void test_observer_estimate_is_compensated(void)
+{
+    vehicle_app zeroed;
+    vehicle_outputs out_zeroed;
+    int i;
+    setup_idle();
+    g_in.op.command = VEHICLE_CMD_SET_MODE;
+    g_in.op.mode = UVMS_MODE_VEHICLE_COMPENSATION;
+    g_in.op.source_received = true;
+    g_in.op.disturbance_source = VEHICLE_DISTURBANCE_OBSERVER;
+    vehicle_app_period(&g_app, &g_in, &g_out);
+    g_in.op.command = VEHICLE_CMD_NONE;
+    g_in.op.source_received = false;
+    for (i = 0; i < UVMS_N_U; ++i) {
+        g_in.joints[i].rate_rad_s = 0.05f * (float)(i + 1); /* a residual (see above) */
+    }
+    vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out);
+    vts_run(&g_app, &g_in, 20, &g_out);
+    vts_command(&g_app, &g_in, VEHICLE_CMD_START, &g_out);
+    for (i = 0; i < 5; ++i) {
+        track();
+        vehicle_app_period(&g_app, &g_in, &g_out);
+    }
+    track();
+    zeroed = g_app;
+    zeroed.disturbance_source = VEHICLE_DISTURBANCE_ZERO;
+    vehicle_app_period(&g_app, &g_in, &g_out);
+    vehicle_app_period(&zeroed, &g_in, &out_zeroed);
+    FW_CHECK(fabsf(g_out.telemetry.f_d_hat[0]) > 1e-3f || fabsf(g_out.telemetry.f_d_hat[1]) > 1e-3f);
+    for (i = 0; i < VEHICLE_N_BODY; ++i) {
+        FW_CHECK(out_zeroed.telemetry.f_d[i] == 0.0f);
+        FW_CHECK(g_out.wrench[i] == out_zeroed.wrench[i] - g_out.telemetry.f_d_hat[i]);
+    }
+}
+
+/* An observer kernel status other than UVMS_OK is the kernel failsafe, in that period. */
+static void test_observer_failure_is_a_kernel_fault(void)
+{
+    int i;
+    setup_idle();
+    g_in.op.source_received = true;
+    g_in.op.disturbance_source = VEHICLE_DISTURBANCE_OBSERVER;
+    vehicle_app_period(&g_app, &g_in, &g_out);
+    g_in.op.source_received = false;
+    vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out);
+    vts_command(&g_app, &g_in, VEHICLE_CMD_START, &g_out);
+    for (i = 0; i < 5; ++i) {
+        track();
+        vehicle_app_period(&g_app, &g_in, &g_out);
+    }
+    FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
+    g_app.cfg.observer_bandwidth = -1.0f; /* outside the kernel's domain */
+    track();
+    vehicle_app_period(&g_app, &g_in, &g_out);
+    FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_FAULTED);
+    FW_CHECK((g_out.faults & VEHICLE_FAULT_KERNEL) != 0u);
+    FW_CHECK_EQ_INT(g_out.telemetry.kernel_status, UVMS_ERR_INVALID_INPUT);
+    for (i = 0; i < VEHICLE_N_BODY; ++i) {
+        FW_CHECK(g_out.wrench[i] == 0.0f);
+        FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f);
+    }
+}
+
 /* Under the compensated disturbance the body wrench goes through the thruster allocation: the
  * ESCs leave neutral and, once the tilts have settled (no rate limit, no saturation this
  * period), the allocated thrusts give the demanded wrench to float round-off (1e-3 N, N m). Idle and armed keep every ESC at neutral. */
@@ -787,6 +971,14 @@ static void test_invalid_config_is_replaced_by_the_default(void)
     c.fault_ramp_periods = 7u;
     FW_CHECK(vehicle_app_init(&g_app, &c));
     FW_CHECK_EQ_INT(g_app.cfg.fault_ramp_periods, 7);
+    vehicle_config_default(&c);
+    c.observer_bandwidth = 0.0f;
+    FW_CHECK(!vehicle_app_init(&g_app, &c));
+    FW_CHECK(g_app.cfg.observer_bandwidth == UVMSF_DEFAULT_OBSERVER_BANDWIDTH);
+    vehicle_config_default(&c);
+    c.valve_friction[2] = 0.0f;
+    FW_CHECK(!vehicle_app_init(&g_app, &c));
+    FW_CHECK(g_app.cfg.valve_friction[2] > 0.0f);
 }
 
 static const fw_test_case k_tests[] = {
@@ -814,6 +1006,9 @@ static const fw_test_case k_tests[] = {
     FW_TEST(test_torques_are_clipped_to_capacity),
     FW_TEST(test_settings_only_in_idle_and_armed),
     FW_TEST(test_measured_disturbance_is_compensated),
+    FW_TEST(test_observer_runs_on_the_firmware_inputs_and_resets_on_arm),
+    FW_TEST(test_observer_estimate_is_compensated),
+    FW_TEST(test_observer_failure_is_a_kernel_fault),
     FW_TEST(test_running_drives_the_thrusters_with_the_wrench),
     FW_TEST(test_a_wrench_beyond_capacity_is_flagged),
     FW_TEST(test_wrapped_angles_are_unwrapped),

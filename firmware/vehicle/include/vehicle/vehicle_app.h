@@ -77,11 +77,17 @@ typedef enum vehicle_command {
     VEHICLE_CMD_SET_MODE = 6
 } vehicle_command;
 
+/** Size of the disturbance observer's state (vehicle_app.c checks it against the kernel's). */
+#define VEHICLE_OBSERVER_STATE 8
+
 /** Where the compensation's disturbance wrench f_d comes from. */
 typedef enum vehicle_disturbance_source {
     VEHICLE_DISTURBANCE_ZERO = 0,     /**< no compensation (f_d = 0) */
     VEHICLE_DISTURBANCE_MEASURED = 1, /**< the measured wrench of the disturbance message (paper) */
-    VEHICLE_DISTURBANCE_COUNT = 2
+    /** the disturbance observer's estimate (uvmsf_disturbance_observer, docs/observer.md): runs
+     *  every period in ARMED, RUNNING and DONE, reset when it was not running (so on ARM) */
+    VEHICLE_DISTURBANCE_OBSERVER = 2,
+    VEHICLE_DISTURBANCE_COUNT = 3
 } vehicle_disturbance_source;
 
 /* Fault bits (latched until CLEAR_FAULTS). Bits 0..5 are the DBC's VehicleStatus.faults bits
@@ -116,6 +122,8 @@ typedef struct vehicle_config {
     uint16_t enable_refresh_periods; /**< a disable request is repeated this often */
     uint8_t valve_iterations;        /**< Gauss-Newton steps per period for q_v */
     uint8_t first_valve_iterations;  /**< steps after vehicle_valve_search (no last q_v) */
+    float observer_bandwidth;        /**< observer bandwidth K (1/s): UVMSF_DEFAULT_OBSERVER_BANDWIDTH */
+    float valve_friction[3];         /**< valve friction the observer assumes: UVMSF_DEFAULT_VALVE_FRICTION */
 } vehicle_config;
 
 /** The defaults: dt 1/UVMSF_CONTROL_RATE_HZ, capacity UVMSF_JOINT_CAPACITY, closure 0.01,
@@ -191,6 +199,9 @@ typedef struct vehicle_telemetry {
     float tilt[VEHICLE_N_THRUSTERS];    /**< commanded tilt per thruster (rad) */
     float thrust_wrench[VEHICLE_N_BODY]; /**< body wrench the allocated thrusts give (N, N m) */
     uint32_t alloc_flags;         /**< thruster_alloc_flag bits of this period (0 when stopped) */
+    float f_d[VEHICLE_N_BODY];    /**< disturbance wrench the compensation used this period */
+    float f_d_hat[VEHICLE_N_BODY]; /**< observer estimate (0 when the observer is not running) */
+    float r_unexplained[UVMS_N_U]; /**< observer's model-error indicator (N m; 0 when not running) */
 } vehicle_telemetry;
 
 /** Everything the caller sends this period. */
@@ -234,6 +245,12 @@ typedef struct vehicle_app {
     uint16_t nav_age;
     bool nav_have;
     float f_d_measured[VEHICLE_N_BODY];
+    /* disturbance observer (source VEHICLE_DISTURBANCE_OBSERVER) */
+    bool obs_running;                       /**< it ran last period: state and tau are valid */
+    float obs_state[VEHICLE_OBSERVER_STATE]; /**< the kernel's observer_state */
+    float obs_tau[UVMS_N_R];                /**< tau_r commanded over the last period */
+    float f_d_hat[VEHICLE_N_BODY];
+    float r_unexplained[UVMS_N_U];
     /* configuration */
     float q_all[UVMS_N_ALL];
     float residual;

@@ -25,6 +25,7 @@
 #include "uvmsf_closure.h"
 #include "uvmsf_constraint_jacobian.h"
 #include "uvmsf_cooperative_controller.h"
+#include "uvmsf_disturbance_observer.h"
 #include "uvmsf_trajectory_step.h"
 
 #ifdef __cplusplus
@@ -48,6 +49,7 @@ typedef struct vehicle_kernel_work {
         uvmsf_constraint_jacobian_work jacobian;
         uvmsf_trajectory_step_work trajectory;
         uvmsf_cooperative_controller_work controller;
+        uvmsf_disturbance_observer_work observer;
     } w;
     union {
         struct {
@@ -66,6 +68,10 @@ typedef struct vehicle_kernel_work {
             uvmsf_cooperative_controller_in in;
             uvmsf_cooperative_controller_out out;
         } controller;
+        struct {
+            uvmsf_disturbance_observer_in in;
+            uvmsf_disturbance_observer_out out;
+        } observer;
     } io;
 } vehicle_kernel_work;
 
