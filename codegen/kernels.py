@@ -78,6 +78,9 @@ class KernelSpec:
     checks: tuple[Check, ...] = ()
     chunk_size: int | None = None  # instructions per emitted C function (None: CHUNK_SIZE)
     precisions: tuple[str, ...] = ("double", "float")  # which C backends get this kernel
+    # Also emit the sliced API (<fn>_begin / <fn>_step per chunk / <fn>_finish): a caller can
+    # spread one evaluation over several control periods (the vehicle firmware's observer).
+    sliced: bool = False
 
 
 # modeling.controller.MODES (cooperative, non-cooperative, vehicle compensation); a test
@@ -144,7 +147,10 @@ KERNELS: tuple[KernelSpec, ...] = (
                "and the horizontal body force that explains it.",
                source="observer", singular=(G_V, Singular(XY_GRAM, "spd", source="observer")),
                checks=(Check("dt", ">", 0.0), Check("observer_bandwidth", ">", 0.0),
-                       *FRICTION)),
+                       *FRICTION),
+               # Its ~13 000 M4F instructions do not fit a control period next to the
+               # controller: the firmware runs it sliced over several (firmware/README.md).
+               sliced=True),
     # Directional derivatives of the FMUs (codegen/fmu/derivatives.py). The FMU layer checks
     # its variables' domains itself; the kernels check their inputs as the kernels they
     # differentiate do (tests/test_codegen.py compares the checks by input name). Double

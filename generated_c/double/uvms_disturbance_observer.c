@@ -7338,3 +7338,69 @@ int uvms_disturbance_observer(const uvms_disturbance_observer_in *in, uvms_distu
     }
     return UVMS_OK;
 }
+
+static void (*const uvms_disturbance_observer_steps[UVMS_DISTURBANCE_OBSERVER_N_STEPS])(const uvms_disturbance_observer_in *restrict, uvms_disturbance_observer_out *restrict, double *restrict) = {
+    uvms_disturbance_observer_eval_0,
+    uvms_disturbance_observer_eval_1,
+    uvms_disturbance_observer_eval_2,
+    uvms_disturbance_observer_eval_3,
+    uvms_disturbance_observer_eval_4,
+    uvms_disturbance_observer_eval_5,
+    uvms_disturbance_observer_eval_6,
+    uvms_disturbance_observer_eval_7,
+    uvms_disturbance_observer_eval_8,
+    uvms_disturbance_observer_eval_9,
+    uvms_disturbance_observer_eval_10,
+    uvms_disturbance_observer_eval_11,
+    uvms_disturbance_observer_eval_12,
+    uvms_disturbance_observer_eval_13,
+    uvms_disturbance_observer_eval_14,
+    uvms_disturbance_observer_eval_15,
+    uvms_disturbance_observer_eval_16,
+    uvms_disturbance_observer_eval_17,
+    uvms_disturbance_observer_eval_18,
+    uvms_disturbance_observer_eval_19,
+    uvms_disturbance_observer_eval_20,
+    uvms_disturbance_observer_eval_21,
+    uvms_disturbance_observer_eval_22,
+    uvms_disturbance_observer_eval_23,
+    uvms_disturbance_observer_eval_24,
+    uvms_disturbance_observer_eval_25,
+    uvms_disturbance_observer_eval_26,
+};
+
+int uvms_disturbance_observer_begin(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work)
+{
+    if (!in || !out || !work) return UVMS_ERR_NULL_ARGUMENT;
+    if (!uvms_disturbance_observer_inputs_finite(in)) {
+        uvms_disturbance_observer_clear(0, out);
+        return UVMS_ERR_NONFINITE_INPUT;
+    }
+    if (!uvms_disturbance_observer_inputs_valid(in)) {
+        uvms_disturbance_observer_clear(0, out);
+        return UVMS_ERR_INVALID_INPUT;
+    }
+    return UVMS_OK;
+}
+
+void uvms_disturbance_observer_step(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work, int step)
+{
+    if (in && out && work && step >= 0 && step < UVMS_DISTURBANCE_OBSERVER_N_STEPS) {
+        uvms_disturbance_observer_steps[step](in, out, work->w);
+    }
+}
+
+int uvms_disturbance_observer_finish(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work)
+{
+    if (!in || !out || !work) return UVMS_ERR_NULL_ARGUMENT;
+    /* NaN-safe: a NaN indicator fails the comparison. */
+    if (!(out->rho_G_v >= (double)UVMS_NEAR_SINGULAR_TOL && out->rho_J_b_xy_gram >= (double)UVMS_NEAR_SINGULAR_TOL)) {
+        uvms_disturbance_observer_clear(1, out);
+        return UVMS_ERR_NEAR_SINGULAR;
+    }
+    if (!uvms_disturbance_observer_outputs_finite(out)) {
+        uvms_disturbance_observer_clear(0, out);
+        return UVMS_ERR_NONFINITE_OUTPUT;
+    }
+    return UVMS_OK;
+}

@@ -81,6 +81,24 @@ typedef struct uvms_disturbance_observer_work {
  */
 int uvms_disturbance_observer(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work);
 
+/** Steps of the sliced evaluation (one per chunk of the algorithm). */
+#define UVMS_DISTURBANCE_OBSERVER_N_STEPS 27
+
+/**
+ * Sliced evaluation, the same arithmetic as uvms_disturbance_observer() in the same order (bit-identical
+ * results), spread over calls: uvms_disturbance_observer_begin(), then uvms_disturbance_observer_step() for step = 0 ..
+ * UVMS_DISTURBANCE_OBSERVER_N_STEPS - 1 in order, then uvms_disturbance_observer_finish(). Between the calls *in, *out and
+ * *work must stay untouched (they carry the evaluation); *in must not change.
+ *
+ * @return uvms_disturbance_observer_begin: UVMS_OK (go on) or the input errors of uvms_disturbance_observer() (outputs zeroed);
+ *         uvms_disturbance_observer_finish: UVMS_OK or the output errors of uvms_disturbance_observer().
+ */
+int uvms_disturbance_observer_begin(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work);
+/** Step @p step of the sliced evaluation (0 <= step < UVMS_DISTURBANCE_OBSERVER_N_STEPS; others: no effect). */
+void uvms_disturbance_observer_step(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work, int step);
+/** Last call of the sliced evaluation: the output checks of uvms_disturbance_observer(). */
+int uvms_disturbance_observer_finish(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work);
+
 #ifdef __cplusplus
 }
 #endif

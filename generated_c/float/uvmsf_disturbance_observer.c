@@ -7357,3 +7357,69 @@ int uvmsf_disturbance_observer(const uvmsf_disturbance_observer_in *in, uvmsf_di
     }
     return UVMS_OK;
 }
+
+static void (*const uvmsf_disturbance_observer_steps[UVMSF_DISTURBANCE_OBSERVER_N_STEPS])(const uvmsf_disturbance_observer_in *restrict, uvmsf_disturbance_observer_out *restrict, float *restrict) = {
+    uvmsf_disturbance_observer_eval_0,
+    uvmsf_disturbance_observer_eval_1,
+    uvmsf_disturbance_observer_eval_2,
+    uvmsf_disturbance_observer_eval_3,
+    uvmsf_disturbance_observer_eval_4,
+    uvmsf_disturbance_observer_eval_5,
+    uvmsf_disturbance_observer_eval_6,
+    uvmsf_disturbance_observer_eval_7,
+    uvmsf_disturbance_observer_eval_8,
+    uvmsf_disturbance_observer_eval_9,
+    uvmsf_disturbance_observer_eval_10,
+    uvmsf_disturbance_observer_eval_11,
+    uvmsf_disturbance_observer_eval_12,
+    uvmsf_disturbance_observer_eval_13,
+    uvmsf_disturbance_observer_eval_14,
+    uvmsf_disturbance_observer_eval_15,
+    uvmsf_disturbance_observer_eval_16,
+    uvmsf_disturbance_observer_eval_17,
+    uvmsf_disturbance_observer_eval_18,
+    uvmsf_disturbance_observer_eval_19,
+    uvmsf_disturbance_observer_eval_20,
+    uvmsf_disturbance_observer_eval_21,
+    uvmsf_disturbance_observer_eval_22,
+    uvmsf_disturbance_observer_eval_23,
+    uvmsf_disturbance_observer_eval_24,
+    uvmsf_disturbance_observer_eval_25,
+    uvmsf_disturbance_observer_eval_26,
+};
+
+int uvmsf_disturbance_observer_begin(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work)
+{
+    if (!in || !out || !work) return UVMS_ERR_NULL_ARGUMENT;
+    if (!uvmsf_disturbance_observer_inputs_finite(in)) {
+        uvmsf_disturbance_observer_clear(0, out);
+        return UVMS_ERR_NONFINITE_INPUT;
+    }
+    if (!uvmsf_disturbance_observer_inputs_valid(in)) {
+        uvmsf_disturbance_observer_clear(0, out);
+        return UVMS_ERR_INVALID_INPUT;
+    }
+    return UVMS_OK;
+}
+
+void uvmsf_disturbance_observer_step(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work, int step)
+{
+    if (in && out && work && step >= 0 && step < UVMSF_DISTURBANCE_OBSERVER_N_STEPS) {
+        uvmsf_disturbance_observer_steps[step](in, out, work->w);
+    }
+}
+
+int uvmsf_disturbance_observer_finish(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work)
+{
+    if (!in || !out || !work) return UVMS_ERR_NULL_ARGUMENT;
+    /* NaN-safe: a NaN indicator fails the comparison. */
+    if (!(out->rho_G_v >= (float)UVMS_NEAR_SINGULAR_TOL && out->rho_J_b_xy_gram >= (float)UVMS_NEAR_SINGULAR_TOL)) {
+        uvmsf_disturbance_observer_clear(1, out);
+        return UVMS_ERR_NEAR_SINGULAR;
+    }
+    if (!uvmsf_disturbance_observer_outputs_finite(out)) {
+        uvmsf_disturbance_observer_clear(0, out);
+        return UVMS_ERR_NONFINITE_OUTPUT;
+    }
+    return UVMS_OK;
+}

@@ -81,6 +81,24 @@ typedef struct uvmsf_disturbance_observer_work {
  */
 int uvmsf_disturbance_observer(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work);
 
+/** Steps of the sliced evaluation (one per chunk of the algorithm). */
+#define UVMSF_DISTURBANCE_OBSERVER_N_STEPS 27
+
+/**
+ * Sliced evaluation, the same arithmetic as uvmsf_disturbance_observer() in the same order (bit-identical
+ * results), spread over calls: uvmsf_disturbance_observer_begin(), then uvmsf_disturbance_observer_step() for step = 0 ..
+ * UVMSF_DISTURBANCE_OBSERVER_N_STEPS - 1 in order, then uvmsf_disturbance_observer_finish(). Between the calls *in, *out and
+ * *work must stay untouched (they carry the evaluation); *in must not change.
+ *
+ * @return uvmsf_disturbance_observer_begin: UVMS_OK (go on) or the input errors of uvmsf_disturbance_observer() (outputs zeroed);
+ *         uvmsf_disturbance_observer_finish: UVMS_OK or the output errors of uvmsf_disturbance_observer().
+ */
+int uvmsf_disturbance_observer_begin(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work);
+/** Step @p step of the sliced evaluation (0 <= step < UVMSF_DISTURBANCE_OBSERVER_N_STEPS; others: no effect). */
+void uvmsf_disturbance_observer_step(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work, int step);
+/** Last call of the sliced evaluation: the output checks of uvmsf_disturbance_observer(). */
+int uvmsf_disturbance_observer_finish(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work);
+
 #ifdef __cplusplus
 }
 #endif

@@ -27,6 +27,7 @@ void vehicle_config_default(vehicle_config *cfg)
     cfg->valve_iterations = 1u;
     cfg->first_valve_iterations = 8u;
     cfg->observer_bandwidth = UVMSF_DEFAULT_OBSERVER_BANDWIDTH;
+    cfg->observer_steps_per_period = 4u;
     {
         static const float friction[3] = UVMSF_DEFAULT_VALVE_FRICTION;
         memcpy(cfg->valve_friction, friction, sizeof cfg->valve_friction);
@@ -44,7 +45,8 @@ static bool config_valid(const vehicle_config *c)
            c->observer_bandwidth > 0.0f && isfinite(c->valve_friction[0]) &&
            c->valve_friction[0] >= 0.0f && isfinite(c->valve_friction[1]) &&
            c->valve_friction[1] >= 0.0f && isfinite(c->valve_friction[2]) &&
-           c->valve_friction[2] > 0.0f;
+           c->valve_friction[2] > 0.0f && c->observer_steps_per_period > 0u &&
+           c->observer_steps_per_period <= UVMSF_DISTURBANCE_OBSERVER_N_STEPS;
 }
 
 bool vehicle_app_init(vehicle_app *app, const vehicle_config *cfg)
@@ -434,52 +436,92 @@ static bool all_zero(const float *v, int n)
     return true;
 }
 
-/* Forget the observer: estimate 0, and its next period only takes the joint rates (the
- * kernel's "first call" state: docs/observer.md). */
+/* Forget the observer: estimate 0, no evaluation open, and its next period only takes the
+ * joint rates (the kernel's "first call" state: docs/observer.md). */
 static void observer_reset(vehicle_app *app)
 {
     app->obs_running = false;
+    app->obs_step = -1;
     memset(app->f_d_hat, 0, sizeof app->f_d_hat);
     memset(app->r_unexplained, 0, sizeof app->r_unexplained);
 }
 
-/* One observer period (source OBSERVER, ARMED/RUNNING/DONE), at the configuration assembled
- * this period and with the tau_r commanded over the last one; false when the kernel failed.
- * The first period after a reset only records the joint rates (as the Python closed loop's
- * first tick: validation/closed_loop.py); the estimate starts from 0. */
+/* Open an evaluation at this period's configuration and joint rates, with the mean tau_r
+ * commanded since the last capture over dt = their number of periods (the momentum balance of
+ * docs/observer.md over that interval); false when the kernel refuses the inputs. */
+static bool observer_capture(vehicle_app *app)
+{
+    uvmsf_disturbance_observer_in *oi = &app->obs_in;
+    const float n = (float)app->obs_periods;
+    int i, status;
+    memcpy(oi->q_all, app->q_all, sizeof oi->q_all);
+    for (i = 0; i < UVMS_N_U; ++i) {
+        oi->q_u_dot[i] = app->joints[i].rate;
+    }
+    for (i = 0; i < UVMS_N_R; ++i) {
+        oi->tau_r[i] = app->obs_tau_sum[i] / n;
+    }
+    memcpy(oi->observer_state, app->obs_state, sizeof oi->observer_state);
+    oi->dt = n * app->cfg.dt;
+    oi->observer_bandwidth = app->cfg.observer_bandwidth;
+    memcpy(oi->valve_friction, app->cfg.valve_friction, sizeof oi->valve_friction);
+    memset(app->obs_tau_sum, 0, sizeof app->obs_tau_sum);
+    app->obs_periods = 0u;
+    status = uvmsf_disturbance_observer_begin(oi, &app->obs_out, &app->obs_work);
+    if (status != UVMS_OK) {
+        app->kernel_status = status;
+        return false;
+    }
+    app->obs_step = 0;
+    return true;
+}
+
+/* One observer period (source OBSERVER, ARMED/RUNNING/DONE); false when the kernel failed.
+ * The kernel is too long for one period next to the controller (firmware/README.md, "Cost"):
+ * an evaluation is opened at a period's configuration (observer_capture) and runs
+ * observer_steps_per_period of its steps per period; when its last step has run, its result
+ * is the estimate and the next period opens the next evaluation. So the estimate is the
+ * kernel's at the configuration of ceil(N_STEPS / steps) periods before, updated that often.
+ * The first period after a reset only records the joint rates (the estimate starts at 0). */
 static bool observe(vehicle_app *app)
 {
-    uvmsf_disturbance_observer_in *oi = &app->work.io.observer.in;
-    uvmsf_disturbance_observer_out *oo = &app->work.io.observer.out;
-    int i, status;
+    int i, last, status;
     if (!app->obs_running) {
         memset(app->obs_state, 0, sizeof app->obs_state);
         for (i = 0; i < UVMS_N_U; ++i) {
             app->obs_state[i] = app->joints[i].rate;
         }
+        memset(app->obs_tau_sum, 0, sizeof app->obs_tau_sum);
+        app->obs_periods = 0u;
+        app->obs_step = -1;
         memset(app->f_d_hat, 0, sizeof app->f_d_hat);
         memset(app->r_unexplained, 0, sizeof app->r_unexplained);
         app->obs_running = true;
         return true;
     }
-    memcpy(oi->q_all, app->q_all, sizeof oi->q_all);
-    for (i = 0; i < UVMS_N_U; ++i) {
-        oi->q_u_dot[i] = app->joints[i].rate;
-    }
-    memcpy(oi->tau_r, app->obs_tau, sizeof oi->tau_r);
-    memcpy(oi->observer_state, app->obs_state, sizeof oi->observer_state);
-    oi->dt = app->cfg.dt;
-    oi->observer_bandwidth = app->cfg.observer_bandwidth;
-    memcpy(oi->valve_friction, app->cfg.valve_friction, sizeof oi->valve_friction);
-    status = uvmsf_disturbance_observer(oi, oo, &app->work.w.observer);
-    if (status != UVMS_OK) {
-        app->kernel_status = status;
-        observer_reset(app);
+    if (app->obs_step < 0 && !observer_capture(app)) {
         return false;
     }
-    memcpy(app->obs_state, oo->observer_state_next, sizeof app->obs_state);
-    memcpy(app->f_d_hat, oo->f_d_hat, sizeof app->f_d_hat);
-    memcpy(app->r_unexplained, oo->r_unexplained, sizeof app->r_unexplained);
+    last = app->obs_step + (int)app->cfg.observer_steps_per_period;
+    if (last > UVMSF_DISTURBANCE_OBSERVER_N_STEPS) {
+        last = UVMSF_DISTURBANCE_OBSERVER_N_STEPS;
+    }
+    for (i = app->obs_step; i < last; ++i) {
+        uvmsf_disturbance_observer_step(&app->obs_in, &app->obs_out, &app->obs_work, i);
+    }
+    app->obs_step = last;
+    if (last < UVMSF_DISTURBANCE_OBSERVER_N_STEPS) {
+        return true;
+    }
+    app->obs_step = -1;
+    status = uvmsf_disturbance_observer_finish(&app->obs_in, &app->obs_out, &app->obs_work);
+    if (status != UVMS_OK) {
+        app->kernel_status = status;
+        return false;
+    }
+    memcpy(app->obs_state, app->obs_out.observer_state_next, sizeof app->obs_state);
+    memcpy(app->f_d_hat, app->obs_out.f_d_hat, sizeof app->f_d_hat);
+    memcpy(app->r_unexplained, app->obs_out.r_unexplained, sizeof app->r_unexplained);
     return true;
 }
 
@@ -600,6 +642,7 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
 
     if (active(app->state) && app->disturbance_source == VEHICLE_DISTURBANCE_OBSERVER) {
         if (!observe(app)) {
+            observer_reset(app);
             enter_fault(app, VEHICLE_FAULT_KERNEL);
         }
     } else {
@@ -652,7 +695,12 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
         out->telemetry.tau_r[VEHICLE_N_BODY + i] = out->joints[i].torque_nm;
     }
     /* What acted over this period as far as the vehicle knows: the observer's next input. */
-    memcpy(app->obs_tau, out->telemetry.tau_r, sizeof app->obs_tau);
+    if (app->obs_running) {
+        for (i = 0; i < UVMS_N_R; ++i) {
+            app->obs_tau_sum[i] += out->telemetry.tau_r[i];
+        }
+        ++app->obs_periods;
+    }
     disturbance_of(app, out->telemetry.f_d);
     memcpy(out->telemetry.f_d_hat, app->f_d_hat, sizeof out->telemetry.f_d_hat);
     memcpy(out->telemetry.r_unexplained, app->r_unexplained,

@@ -615,9 +615,10 @@ static void test_measured_disturbance_is_compensated(void)
  * (the configuration assembled this period, the joint rates received, the tau_r commanded over
  * the period before, the parameter file's bandwidth and friction): the app's estimate must be
  * exactly this (same kernel, same inputs). */
-static void observer_reference(const float q_all[UVMS_N_ALL], const vehicle_inputs *in,
-                               const float tau_prev[UVMS_N_R], float state[VEHICLE_OBSERVER_STATE],
-                               float f_hat[VEHICLE_N_BODY])
+static void observer_reference_dt(const float q_all[UVMS_N_ALL], const vehicle_inputs *in,
+                                  const float tau_prev[UVMS_N_R],
+                                  float state[VEHICLE_OBSERVER_STATE], float dt,
+                                  float f_hat[VEHICLE_N_BODY])
 {
     static const float friction[3] = UVMSF_DEFAULT_VALVE_FRICTION;
     static uvmsf_disturbance_observer_in oi;
@@ -630,12 +631,36 @@ static void observer_reference(const float q_all[UVMS_N_ALL], const vehicle_inpu
     }
     memcpy(oi.tau_r, tau_prev, sizeof oi.tau_r);
     memcpy(oi.observer_state, state, sizeof oi.observer_state);
-    oi.dt = 1.0f / UVMSF_CONTROL_RATE_HZ;
+    oi.dt = dt;
     oi.observer_bandwidth = UVMSF_DEFAULT_OBSERVER_BANDWIDTH;
     memcpy(oi.valve_friction, friction, sizeof oi.valve_friction);
     FW_CHECK_EQ_INT(uvmsf_disturbance_observer(&oi, &oo, &ow), UVMS_OK);
     memcpy(state, oo.observer_state_next, sizeof oo.observer_state_next);
     memcpy(f_hat, oo.f_d_hat, sizeof oo.f_d_hat);
+}
+
+static void observer_reference(const float q_all[UVMS_N_ALL], const vehicle_inputs *in,
+                               const float tau_prev[UVMS_N_R], float state[VEHICLE_OBSERVER_STATE],
+                               float f_hat[VEHICLE_N_BODY])
+{
+    observer_reference_dt(q_all, in, tau_prev, state, 1.0f / UVMSF_CONTROL_RATE_HZ, f_hat);
+}
+
+/* IDLE as setup_idle, with the observer unsliced (all its steps in one period), the
+ * disturbance source OBSERVER selected. */
+static void setup_idle_observer(uint8_t steps)
+{
+    vehicle_config c;
+    vehicle_config_default(&c);
+    c.observer_steps_per_period = steps;
+    (void)vts_closed_configuration(g_q0);
+    FW_CHECK(vehicle_app_init(&g_app, &c));
+    vts_healthy_inputs(g_q0, &g_in);
+    vts_run(&g_app, &g_in, 3, &g_out);
+    g_in.op.source_received = true;
+    g_in.op.disturbance_source = VEHICLE_DISTURBANCE_OBSERVER;
+    vehicle_app_period(&g_app, &g_in, &g_out);
+    g_in.op.source_received = false;
 }
 
 static int same(const float *a, const float *b, int n)
@@ -649,21 +674,18 @@ static int same(const float *a, const float *b, int n)
     return 1;
 }
 
-/* Source OBSERVER: reset (estimate 0, state from the joint rates) in the ARM period; then every
- * period the estimate of the kernel at the firmware's own inputs, in ARMED (tau 0: the filter
- * approaches the static residual as 1 - (1 - a)^k, a = 1 - exp(-K dt)) and in RUNNING, where
- * it is the f_d of the compensation; DISARM forgets it, the next ARM starts again from 0. */
+/* Source OBSERVER, unsliced (all steps in one period): reset (estimate 0, state from the joint
+ * rates) in the ARM period; then every period the estimate of the kernel at the firmware's own
+ * inputs, in ARMED (tau 0: the filter approaches the static residual as 1 - (1 - a)^k,
+ * a = 1 - exp(-K dt)) and in RUNNING, where it is the f_d of the compensation; DISARM forgets
+ * it, the next ARM starts again from 0. */
 static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
 {
     float state[VEHICLE_OBSERVER_STATE], f_ref[VEHICLE_N_BODY], tau_prev[UVMS_N_R];
     float first[VEHICLE_N_BODY];
     const float a = 1.0f - expf(-UVMSF_DEFAULT_OBSERVER_BANDWIDTH / UVMSF_CONTROL_RATE_HZ);
     int round, k, i;
-    setup_idle();
-    g_in.op.source_received = true;
-    g_in.op.disturbance_source = VEHICLE_DISTURBANCE_OBSERVER;
-    vehicle_app_period(&g_app, &g_in, &g_out);
-    g_in.op.source_received = false;
+    setup_idle_observer((uint8_t)UVMSF_DISTURBANCE_OBSERVER_N_STEPS);
     FW_CHECK_EQ_INT(g_out.disturbance_source, VEHICLE_DISTURBANCE_OBSERVER);
     for (i = 0; i < VEHICLE_N_BODY; ++i) {
         FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f); /* IDLE: not running */
@@ -730,6 +752,67 @@ static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
     }
 }
 
+/* The default, sliced: an evaluation opens at a period's configuration, rates and the mean
+ * tau_r since the last one, over dt = their number of periods; 4 steps a period, so its result
+ * is the estimate from the period of its last step (ceil(N_STEPS / 4) periods later) until the
+ * next result; exactly the one-shot kernel's at the held inputs. */
+static void test_observer_sliced_over_periods(void)
+{
+    const int every = (UVMSF_DISTURBANCE_OBSERVER_N_STEPS + 3) / 4;
+    float state[VEHICLE_OBSERVER_STATE], f_ref[VEHICLE_N_BODY], f_now[VEHICLE_N_BODY];
+    float tau_sum[UVMS_N_R], tau_mean[UVMS_N_R], q_cap[UVMS_N_ALL], dt_cap = 0.0f;
+    vehicle_inputs cap;
+    int k, i, n = 0, updates = 0;
+    FW_CHECK(every > 1);
+    setup_idle_observer(4u);
+    for (i = 0; i < UVMS_N_U; ++i) {
+        g_in.joints[i].rate_rad_s = 0.05f * (float)(i + 1); /* a residual (see above) */
+    }
+    vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out); /* the reset: the rates only */
+    memset(state, 0, sizeof state);
+    for (i = 0; i < UVMS_N_U; ++i) {
+        state[i] = g_in.joints[i].rate_rad_s;
+    }
+    memcpy(tau_sum, g_out.telemetry.tau_r, sizeof tau_sum); /* the ARM period's (0) */
+    n = 1;
+    memset(f_now, 0, sizeof f_now);
+    /* j = 0: the START period, which opens the first evaluation (over the ARM period) */
+    for (k = 0; k < 10 * every; ++k) {
+        if (k == 0) {
+            g_in.op.command = VEHICLE_CMD_START;
+        } else {
+            track();
+            g_in.joints[0].rate_rad_s = 0.01f * (float)(k % 5); /* varying rates */
+        }
+        vehicle_app_period(&g_app, &g_in, &g_out);
+        g_in.op.command = VEHICLE_CMD_NONE;
+        FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
+        if (k % every == 0) { /* capture */
+            for (i = 0; i < UVMS_N_R; ++i) {
+                tau_mean[i] = tau_sum[i] / (float)n;
+            }
+            dt_cap = (float)n / UVMSF_CONTROL_RATE_HZ;
+            memcpy(q_cap, g_out.telemetry.q_all, sizeof q_cap);
+            cap = g_in;
+            memset(tau_sum, 0, sizeof tau_sum);
+            n = 0;
+        }
+        if (k % every == every - 1) { /* last step: the result */
+            observer_reference_dt(q_cap, &cap, tau_mean, state, dt_cap, f_ref);
+            memcpy(f_now, f_ref, sizeof f_now);
+            ++updates;
+        }
+        for (i = 0; i < UVMS_N_R; ++i) {
+            tau_sum[i] += g_out.telemetry.tau_r[i];
+        }
+        ++n;
+        FW_CHECK(same(g_out.telemetry.f_d_hat, f_now, VEHICLE_N_BODY));
+        FW_CHECK(same(g_out.telemetry.f_d, f_now, VEHICLE_N_BODY));
+    }
+    FW_CHECK_EQ_INT(updates, 10);
+    FW_CHECK(fabsf(f_now[0]) > 1e-3f || fabsf(f_now[1]) > 1e-3f);
+}
+
 /* The compensation uses the estimate: the same period with the estimate zeroed gives another
  * command (vehicle-only mode: the wrench moves by exactly -f_d_hat). */
 static void test_observer_estimate_is_compensated(void)
@@ -767,31 +850,38 @@ static void test_observer_estimate_is_compensated(void)
     }
 }
 
-/* An observer kernel status other than UVMS_OK is the kernel failsafe, in that period. */
+/* An observer kernel status other than UVMS_OK is the kernel failsafe: unsliced in the period
+ * of the failing evaluation; sliced (the default) when the next evaluation opens, i.e. within
+ * ceil(N_STEPS / steps per period) periods (the inputs are checked when it opens). */
 static void test_observer_failure_is_a_kernel_fault(void)
 {
-    int i;
-    setup_idle();
-    g_in.op.source_received = true;
-    g_in.op.disturbance_source = VEHICLE_DISTURBANCE_OBSERVER;
-    vehicle_app_period(&g_app, &g_in, &g_out);
-    g_in.op.source_received = false;
-    vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out);
-    vts_command(&g_app, &g_in, VEHICLE_CMD_START, &g_out);
-    for (i = 0; i < 5; ++i) {
-        track();
-        vehicle_app_period(&g_app, &g_in, &g_out);
-    }
-    FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
-    g_app.cfg.observer_bandwidth = -1.0f; /* outside the kernel's domain */
-    track();
-    vehicle_app_period(&g_app, &g_in, &g_out);
-    FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_FAULTED);
-    FW_CHECK((g_out.faults & VEHICLE_FAULT_KERNEL) != 0u);
-    FW_CHECK_EQ_INT(g_out.telemetry.kernel_status, UVMS_ERR_INVALID_INPUT);
-    for (i = 0; i < VEHICLE_N_BODY; ++i) {
-        FW_CHECK(g_out.wrench[i] == 0.0f);
-        FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f);
+    const int every = (UVMSF_DISTURBANCE_OBSERVER_N_STEPS + 3) / 4;
+    int i, round, k;
+    for (round = 0; round < 2; ++round) {
+        setup_idle_observer(round == 0 ? (uint8_t)UVMSF_DISTURBANCE_OBSERVER_N_STEPS : 4u);
+        vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out);
+        vts_command(&g_app, &g_in, VEHICLE_CMD_START, &g_out);
+        for (i = 0; i < 5; ++i) {
+            track();
+            vehicle_app_period(&g_app, &g_in, &g_out);
+        }
+        FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
+        g_app.cfg.observer_bandwidth = -1.0f; /* outside the kernel's domain */
+        for (k = 1; k <= every; ++k) {
+            track();
+            vehicle_app_period(&g_app, &g_in, &g_out);
+            if (g_out.state != VEHICLE_STATE_RUNNING) {
+                break;
+            }
+        }
+        FW_CHECK(k <= (round == 0 ? 1 : every));
+        FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_FAULTED);
+        FW_CHECK((g_out.faults & VEHICLE_FAULT_KERNEL) != 0u);
+        FW_CHECK_EQ_INT(g_out.telemetry.kernel_status, UVMS_ERR_INVALID_INPUT);
+        for (i = 0; i < VEHICLE_N_BODY; ++i) {
+            FW_CHECK(g_out.wrench[i] == 0.0f);
+            FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f);
+        }
     }
 }
 
@@ -976,6 +1066,10 @@ static void test_invalid_config_is_replaced_by_the_default(void)
     FW_CHECK(!vehicle_app_init(&g_app, &c));
     FW_CHECK(g_app.cfg.observer_bandwidth == UVMSF_DEFAULT_OBSERVER_BANDWIDTH);
     vehicle_config_default(&c);
+    c.observer_steps_per_period = 0u;
+    FW_CHECK(!vehicle_app_init(&g_app, &c));
+    FW_CHECK(g_app.cfg.observer_steps_per_period > 0u);
+    vehicle_config_default(&c);
     c.valve_friction[2] = 0.0f;
     FW_CHECK(!vehicle_app_init(&g_app, &c));
     FW_CHECK(g_app.cfg.valve_friction[2] > 0.0f);
@@ -1007,6 +1101,7 @@ static const fw_test_case k_tests[] = {
     FW_TEST(test_settings_only_in_idle_and_armed),
     FW_TEST(test_measured_disturbance_is_compensated),
     FW_TEST(test_observer_runs_on_the_firmware_inputs_and_resets_on_arm),
+    FW_TEST(test_observer_sliced_over_periods),
     FW_TEST(test_observer_estimate_is_compensated),
     FW_TEST(test_observer_failure_is_a_kernel_fault),
     FW_TEST(test_running_drives_the_thrusters_with_the_wrench),

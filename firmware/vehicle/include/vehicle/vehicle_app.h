@@ -124,6 +124,9 @@ typedef struct vehicle_config {
     uint8_t first_valve_iterations;  /**< steps after vehicle_valve_search (no last q_v) */
     float observer_bandwidth;        /**< observer bandwidth K (1/s): UVMSF_DEFAULT_OBSERVER_BANDWIDTH */
     float valve_friction[3];         /**< valve friction the observer assumes: UVMSF_DEFAULT_VALVE_FRICTION */
+    /** observer kernel steps per period (1..UVMSF_DISTURBANCE_OBSERVER_N_STEPS): one estimate
+     *  every ceil(N_STEPS / this) periods */
+    uint8_t observer_steps_per_period;
 } vehicle_config;
 
 /** The defaults: dt 1/UVMSF_CONTROL_RATE_HZ, capacity UVMSF_JOINT_CAPACITY, closure 0.01,
@@ -245,12 +248,17 @@ typedef struct vehicle_app {
     uint16_t nav_age;
     bool nav_have;
     float f_d_measured[VEHICLE_N_BODY];
-    /* disturbance observer (source VEHICLE_DISTURBANCE_OBSERVER) */
-    bool obs_running;                       /**< it ran last period: state and tau are valid */
+    /* disturbance observer (source VEHICLE_DISTURBANCE_OBSERVER), sliced over periods */
+    bool obs_running;                       /**< it ran last period: state and sums are valid */
     float obs_state[VEHICLE_OBSERVER_STATE]; /**< the kernel's observer_state */
-    float obs_tau[UVMS_N_R];                /**< tau_r commanded over the last period */
+    float obs_tau_sum[UVMS_N_R];            /**< tau_r commanded since the last capture, summed */
+    uint16_t obs_periods;                   /**< periods since the last capture */
+    int obs_step;                           /**< next kernel step; -1: no evaluation open */
     float f_d_hat[VEHICLE_N_BODY];
     float r_unexplained[UVMS_N_U];
+    uvmsf_disturbance_observer_in obs_in;   /**< inputs of the open evaluation (held) */
+    uvmsf_disturbance_observer_out obs_out;
+    uvmsf_disturbance_observer_work obs_work;
     /* configuration */
     float q_all[UVMS_N_ALL];
     float residual;

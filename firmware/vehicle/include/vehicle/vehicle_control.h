@@ -49,7 +49,6 @@ typedef struct vehicle_kernel_work {
         uvmsf_constraint_jacobian_work jacobian;
         uvmsf_trajectory_step_work trajectory;
         uvmsf_cooperative_controller_work controller;
-        uvmsf_disturbance_observer_work observer;
     } w;
     union {
         struct {
@@ -68,10 +67,6 @@ typedef struct vehicle_kernel_work {
             uvmsf_cooperative_controller_in in;
             uvmsf_cooperative_controller_out out;
         } controller;
-        struct {
-            uvmsf_disturbance_observer_in in;
-            uvmsf_disturbance_observer_out out;
-        } observer;
     } io;
 } vehicle_kernel_work;
 
