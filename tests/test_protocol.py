@@ -44,7 +44,7 @@ def test_dbc_rules(db, msgs):
     """11-bit ids in the range of their bus, one sender, the E2E header first, signals inside
     the frame, a comment on every message and signal, node copies named <kind><node>."""
     ranges = {"arm": range(0x000, 0x100), "host": range(0x100, 0x200), "sim": range(0x200, 0x300)}
-    assert len(msgs) == len(db.messages) == 46
+    assert len(msgs) == len(db.messages) == 48
     for m in db.messages:
         info = next(x for x in msgs if x.frame_id == m.frame_id)
         assert not m.is_extended_frame and m.frame_id <= 0x7FF, m.name

@@ -237,8 +237,10 @@ static uvms_tx_status pack_payload(const uvms_bus_descriptor *d, const uvms_bus_
         struct uvms_bus_operator_command_t s = {0};
         CHECK(m->u.operator_command.command, OPERATOR_COMMAND_COMMAND);
         CHECK(m->u.operator_command.mode, OPERATOR_COMMAND_MODE);
+        CHECK(m->u.operator_command.source, OPERATOR_COMMAND_SOURCE);
         s.command = m->u.operator_command.command;
         s.mode = m->u.operator_command.mode;
+        s.source = m->u.operator_command.source;
         rc = uvms_bus_operator_command_pack(data, &s, d->dlc);
         break;
     }
@@ -317,6 +319,25 @@ static uvms_tx_status pack_payload(const uvms_bus_descriptor *d, const uvms_bus_
         s.fy = (int16_t)RAW(m->u.vec3.v[1], VEHICLE_FORCE_FY);
         s.fz = (int16_t)RAW(m->u.vec3.v[2], VEHICLE_FORCE_FZ);
         rc = uvms_bus_vehicle_force_pack(data, &s, d->dlc);
+        break;
+    }
+    case UVMS_MSG_DISTURBANCE_WRENCH: {
+        struct uvms_bus_disturbance_wrench_t s = {0};
+        s.fx = (int16_t)RAW(m->u.vec3.v[0], DISTURBANCE_WRENCH_FX);
+        s.fy = (int16_t)RAW(m->u.vec3.v[1], DISTURBANCE_WRENCH_FY);
+        s.mz = (int16_t)RAW(m->u.vec3.v[2], DISTURBANCE_WRENCH_MZ);
+        rc = uvms_bus_disturbance_wrench_pack(data, &s, d->dlc);
+        break;
+    }
+    case UVMS_MSG_VEHICLE_DISTURBANCE: {
+        struct uvms_bus_vehicle_disturbance_t s = {0};
+        const uvms_vehicle_disturbance *v = &m->u.disturbance;
+        CHECK(v->source, VEHICLE_DISTURBANCE_SOURCE);
+        s.source = v->source;
+        s.fx_hat = (int16_t)RAW(v->fx_hat, VEHICLE_DISTURBANCE_FX_HAT);
+        s.fy_hat = (int16_t)RAW(v->fy_hat, VEHICLE_DISTURBANCE_FY_HAT);
+        s.unexplained = (uint16_t)RAW(v->unexplained, VEHICLE_DISTURBANCE_UNEXPLAINED);
+        rc = uvms_bus_vehicle_disturbance_pack(data, &s, d->dlc);
         break;
     }
     case UVMS_MSG_VEHICLE_MOMENT: {
@@ -456,6 +477,7 @@ void uvms_bus_decode_payload(const uvms_bus_descriptor *d, const fw_can_frame *f
         (void)uvms_bus_operator_command_unpack(&s, data, n);
         m->u.operator_command.command = s.command;
         m->u.operator_command.mode = s.mode;
+        m->u.operator_command.source = s.source;
         break;
     }
     case UVMS_MSG_OPERATOR_GAINS: {
@@ -525,6 +547,24 @@ void uvms_bus_decode_payload(const uvms_bus_descriptor *d, const fw_can_frame *f
         m->u.vec3.v[0] = PHYS(s.fx, VEHICLE_FORCE_FX);
         m->u.vec3.v[1] = PHYS(s.fy, VEHICLE_FORCE_FY);
         m->u.vec3.v[2] = PHYS(s.fz, VEHICLE_FORCE_FZ);
+        break;
+    }
+    case UVMS_MSG_DISTURBANCE_WRENCH: {
+        struct uvms_bus_disturbance_wrench_t s;
+        (void)uvms_bus_disturbance_wrench_unpack(&s, data, n);
+        m->u.vec3.v[0] = PHYS(s.fx, DISTURBANCE_WRENCH_FX);
+        m->u.vec3.v[1] = PHYS(s.fy, DISTURBANCE_WRENCH_FY);
+        m->u.vec3.v[2] = PHYS(s.mz, DISTURBANCE_WRENCH_MZ);
+        break;
+    }
+    case UVMS_MSG_VEHICLE_DISTURBANCE: {
+        struct uvms_bus_vehicle_disturbance_t s;
+        uvms_vehicle_disturbance *v = &m->u.disturbance;
+        (void)uvms_bus_vehicle_disturbance_unpack(&s, data, n);
+        v->source = s.source;
+        v->fx_hat = PHYS(s.fx_hat, VEHICLE_DISTURBANCE_FX_HAT);
+        v->fy_hat = PHYS(s.fy_hat, VEHICLE_DISTURBANCE_FY_HAT);
+        v->unexplained = PHYS(s.unexplained, VEHICLE_DISTURBANCE_UNEXPLAINED);
         break;
     }
     case UVMS_MSG_VEHICLE_MOMENT: {

@@ -220,9 +220,10 @@ static void test_other_profiles(void)
             n += rx.listen[bus][i];
         }
     }
-    /* 3 nodes x (feedback, hash reply, heartbeat) x 2 arm buses + operator command and gains +
-     * 4 Nav + period sync. */
-    FW_CHECK_EQ_INT(n, 18 + 2 + 4 + 1);
+    /* 3 nodes x (feedback, hash reply, heartbeat) x 2 arm buses + operator command, gains and
+     * disturbance wrench + 4 Nav + period sync. */
+    FW_CHECK_EQ_INT(n, 18 + 3 + 4 + 1);
+    FW_CHECK(rx.listen[FW_BUS_HOST][uvms_bus_find(0x102u) - t]);
     FW_CHECK(rx.listen[FW_BUS_CLAMPING_ARM][uvms_bus_find(0x073u) - t]);
     FW_CHECK(rx.listen[FW_BUS_SIM][uvms_bus_find(0x200u) - t]);
     FW_CHECK(!rx.listen[FW_BUS_HOST][uvms_bus_find(0x180u) - t]);
@@ -237,7 +238,8 @@ static void test_other_profiles(void)
     for (i = 0; i < UVMS_BUS_N_MESSAGES; ++i) {
         n += rx.listen[FW_BUS_HOST][i];
     }
-    FW_CHECK_EQ_INT(n, 4);
+    FW_CHECK_EQ_INT(n, 5); /* VehicleStatus, Valve, Force, Moment, Disturbance */
+    FW_CHECK(rx.listen[FW_BUS_HOST][uvms_bus_find(0x184u) - t]);
     uvms_rx_init_monitor(&rx);
     n = 0;
     for (bus = 0; bus < (int)FW_BUS_COUNT; ++bus) {
@@ -245,7 +247,7 @@ static void test_other_profiles(void)
             n += rx.listen[bus][i];
         }
     }
-    FW_CHECK_EQ_INT(n, 21 * 2 + 10 + 15);
+    FW_CHECK_EQ_INT(n, 21 * 2 + 12 + 15); /* arm kinds on both arms, 12 host, 15 sim */
     uvms_rx_init(&rx);
     FW_CHECK(uvms_rx_listen(&rx, FW_BUS_HOST, UVMS_MSG_VEHICLE_STATUS, 0u));
     FW_CHECK(!uvms_rx_listen(&rx, FW_BUS_WORKING_ARM, UVMS_MSG_VEHICLE_STATUS, 0u));

@@ -1,6 +1,7 @@
 /* Frames <-> the core's typed messages (vehicle_bus.h). */
 #include "vehicle/vehicle_bus.h"
 
+#include <math.h>
 #include <string.h>
 
 #include "uvms_model.h"
@@ -124,8 +125,23 @@ bool vehicle_bus_receive(vehicle_bus *b, fw_bus bus, const fw_can_frame *frame,
         if (in->op.command != VEHICLE_CMD_NONE) {
             ++b->commands_overwritten;
         }
+        if (msg.u.operator_command.command == UVMS_BUS_OPERATOR_COMMAND_COMMAND_SET_SOURCE) {
+            /* a setting, not a state-machine request: the core takes it as source_received
+             * (and refuses it outside IDLE and ARMED) */
+            in->op.source_received = true;
+            in->op.disturbance_source = msg.u.operator_command.source;
+            break;
+        }
         in->op.command = msg.u.operator_command.command;
         in->op.mode = msg.u.operator_command.mode;
+        break;
+    case UVMS_MSG_DISTURBANCE_WRENCH:
+        /* X, Y, N; Z, K, M do not enter the compensation (J_b rows zero: the DBC comment) */
+        in->disturbance.received = true;
+        memset(in->disturbance.f_d, 0, sizeof in->disturbance.f_d);
+        in->disturbance.f_d[0] = msg.u.vec3.v[0];
+        in->disturbance.f_d[1] = msg.u.vec3.v[1];
+        in->disturbance.f_d[5] = msg.u.vec3.v[2];
         break;
     case UVMS_MSG_OPERATOR_GAINS:
         if (msg.u.gains.joint < UVMS_N_U) {
@@ -248,6 +264,22 @@ uint32_t vehicle_bus_transmit(vehicle_bus *b, const vehicle_outputs *out,
         for (i = 0; i < 3; ++i) {
             msg.u.vec3.v[i] = out->wrench[3 + i];
         }
+        emit(b, FW_BUS_HOST, &msg, frames, &n);
+    }
+    /* Half a telemetry period later than the three above: the period with the most frames
+     * does not grow (the period budget is a maximum). */
+    if (b->period % VEHICLE_BUS_TELEMETRY_PERIODS == 1u + VEHICLE_BUS_TELEMETRY_PERIODS / 2u) {
+        float u = 0.0f;
+        memset(&msg, 0, sizeof msg);
+        msg.kind = UVMS_MSG_VEHICLE_DISTURBANCE;
+        msg.u.disturbance.source = out->disturbance_source;
+        msg.u.disturbance.fx_hat = out->telemetry.f_d_hat[0];
+        msg.u.disturbance.fy_hat = out->telemetry.f_d_hat[1];
+        for (i = 0; i < UVMS_N_U; ++i) {
+            float a = fabsf(out->telemetry.r_unexplained[i]);
+            u = a > u ? a : u;
+        }
+        msg.u.disturbance.unexplained = u;
         emit(b, FW_BUS_HOST, &msg, frames, &n);
     }
     return n;

@@ -427,6 +427,73 @@ static void test_telemetry_rates_and_values(void)
     FW_CHECK_EQ_INT(moment, 10);
 }
 
+/* set_source selects the compensation source (a setting: no state-machine request), the
+ * DisturbanceWrench is the measured disturbance (X, Y, N; Z, K, M zero), and VehicleDisturbance
+ * reports the estimate every telemetry period, never in the period of VehicleValve. */
+static void test_disturbance_messages(void)
+{
+    static const float expect[VEHICLE_N_BODY] = {12.34f, -5.6f, 0.0f, 0.0f, 0.0f, 1.5f};
+    uvms_bus_msg msg;
+    vehicle_outputs out;
+    decoded d;
+    uint32_t i;
+    int k, seen = 0, valve_periods = 0, both = 0;
+    reset();
+    vehicle_bus_begin(&g_bus, &g_in);
+    memset(&msg, 0, sizeof msg);
+    msg.kind = UVMS_MSG_OPERATOR_COMMAND;
+    msg.u.operator_command.command = UVMS_BUS_OPERATOR_COMMAND_COMMAND_SET_SOURCE;
+    msg.u.operator_command.source = UVMS_BUS_OPERATOR_COMMAND_SOURCE_OBSERVER;
+    FW_CHECK(from_host(&msg));
+    FW_CHECK(g_in.op.source_received);
+    FW_CHECK_EQ_INT(g_in.op.disturbance_source, VEHICLE_DISTURBANCE_OBSERVER);
+    FW_CHECK_EQ_INT(g_in.op.command, VEHICLE_CMD_NONE);
+    FW_CHECK(!g_in.disturbance.received);
+    memset(&msg, 0, sizeof msg);
+    msg.kind = UVMS_MSG_DISTURBANCE_WRENCH;
+    msg.u.vec3.v[0] = 12.34f;
+    msg.u.vec3.v[1] = -5.6f;
+    msg.u.vec3.v[2] = 1.5f;
+    FW_CHECK(from_host(&msg));
+    FW_CHECK(g_in.disturbance.received);
+    for (k = 0; k < VEHICLE_N_BODY; ++k) {
+        FW_CHECK_NEAR(g_in.disturbance.f_d[k], expect[k], 0.005f);
+    }
+    /* the source numbers of the DBC are the core's */
+    FW_CHECK_EQ_INT(UVMS_BUS_OPERATOR_COMMAND_SOURCE_NONE, VEHICLE_DISTURBANCE_ZERO);
+    FW_CHECK_EQ_INT(UVMS_BUS_OPERATOR_COMMAND_SOURCE_MEASURED, VEHICLE_DISTURBANCE_MEASURED);
+
+    memset(&out, 0, sizeof out);
+    out.disturbance_source = VEHICLE_DISTURBANCE_OBSERVER;
+    out.telemetry.f_d_hat[0] = 14.1f;
+    out.telemetry.f_d_hat[1] = -14.2f;
+    out.telemetry.r_unexplained[1] = -0.25f;
+    out.telemetry.r_unexplained[2] = 0.125f;
+    for (k = 0; k < 100; ++k) {
+        int has_valve = 0, has_dist = 0;
+        vehicle_bus_begin(&g_bus, &g_in);
+        transmit(&out, &d);
+        for (i = 0; i < d.n; ++i) {
+            const uvms_bus_msg *m = &d.msg[i];
+            has_valve |= m->kind == UVMS_MSG_VEHICLE_VALVE;
+            if (m->kind == UVMS_MSG_VEHICLE_DISTURBANCE) {
+                has_dist = 1;
+                ++seen;
+                FW_CHECK_EQ_INT(d.bus[i], FW_BUS_HOST);
+                FW_CHECK_EQ_INT(m->u.disturbance.source, VEHICLE_DISTURBANCE_OBSERVER);
+                FW_CHECK_NEAR(m->u.disturbance.fx_hat, 14.1f, 0.005f);
+                FW_CHECK_NEAR(m->u.disturbance.fy_hat, -14.2f, 0.005f);
+                FW_CHECK_NEAR(m->u.disturbance.unexplained, 0.25f, 0.0005f);
+            }
+        }
+        valve_periods += has_valve;
+        both += has_valve && has_dist;
+    }
+    FW_CHECK_EQ_INT(seen, 10);
+    FW_CHECK_EQ_INT(valve_periods, 10);
+    FW_CHECK_EQ_INT(both, 0);
+}
+
 static void test_fault_bit_mapping(void)
 {
     FW_CHECK_EQ_INT(vehicle_bus_fault_bits(VEHICLE_FAULT_JOINT_TIMEOUT),
@@ -467,6 +534,7 @@ static const fw_test_case k_tests[] = {
     FW_TEST(test_lost_module_is_checked_again),
     FW_TEST(test_torque_enable_clear_frames),
     FW_TEST(test_telemetry_rates_and_values),
+    FW_TEST(test_disturbance_messages),
     FW_TEST(test_fault_bit_mapping),
     FW_TEST(test_nonfinite_torque_is_not_sent),
 };

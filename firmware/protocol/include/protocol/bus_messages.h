@@ -99,8 +99,9 @@ typedef struct uvms_joint_heartbeat {
 
 /** OperatorCommand: a state-machine request. */
 typedef struct uvms_operator_command {
-    uint8_t command; /**< UVMS_BUS_OPERATOR_COMMAND_COMMAND_* (1..6) */
+    uint8_t command; /**< UVMS_BUS_OPERATOR_COMMAND_COMMAND_* (1..7) */
     uint8_t mode;    /**< UVMS_BUS_OPERATOR_COMMAND_MODE_* (0..2) = UVMS_MODE_* */
+    uint8_t source;  /**< UVMS_BUS_OPERATOR_COMMAND_SOURCE_* (0..2), used by set_source */
 } uvms_operator_command;
 
 /** OperatorGains: PD gains of one independent joint. */
@@ -112,7 +113,7 @@ typedef struct uvms_operator_gains {
 
 /** Three components: NavPosition (x y z, m), NavAttitude (phi theta psi, rad),
  *  NavLinearVelocity (u v w, m/s), NavAngularVelocity (p q r, rad/s), VehicleForce
- *  (fx fy fz, N), VehicleMoment (mx my mz, N m). */
+ *  (fx fy fz, N), VehicleMoment (mx my mz, N m), DisturbanceWrench (fx fy in N, mz in N m). */
 typedef struct uvms_vec3 {
     float v[3];
 } uvms_vec3;
@@ -133,6 +134,14 @@ typedef struct uvms_vehicle_valve {
     float angle_desired_rad; /**< LSB 1e-4 rad */
     float rate_rad_s;        /**< LSB 1e-4 rad/s */
 } uvms_vehicle_valve;
+
+/** VehicleDisturbance: the disturbance observer's estimate. */
+typedef struct uvms_vehicle_disturbance {
+    uint8_t source;    /**< compensation source in use (0..2) */
+    float fx_hat;      /**< N, LSB 0.01 */
+    float fy_hat;      /**< N, LSB 0.01 */
+    float unexplained; /**< max |r_unexplained|, N m, LSB 0.001, 0..65.535 */
+} uvms_vehicle_disturbance;
 
 /** PeriodSync: start of a control period in a lock-step run. */
 typedef struct uvms_period_sync {
@@ -170,9 +179,10 @@ typedef struct uvms_bus_msg {
         uvms_joint_heartbeat heartbeat;
         uvms_operator_command operator_command;
         uvms_operator_gains gains;
-        uvms_vec3 vec3; /**< Nav*, VehicleForce, VehicleMoment */
+        uvms_vec3 vec3; /**< Nav*, VehicleForce, VehicleMoment, DisturbanceWrench */
         uvms_vehicle_status vehicle_status;
         uvms_vehicle_valve valve;
+        uvms_vehicle_disturbance disturbance;
         uvms_period_sync period_sync;
         uvms_joint_sim_sample sim_sample;
         uvms_joint_sim_duty sim_duty;

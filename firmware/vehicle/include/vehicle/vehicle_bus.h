@@ -15,10 +15,12 @@
  *   of the last JointHeartbeat (vehicle_joint_input.fault);
  * - navigation: the four Nav frames of one sample (uvms_nav_collect);
  * - telemetry rates: VehicleStatus every VEHICLE_BUS_STATUS_PERIODS, VehicleValve,
- *   VehicleForce and VehicleMoment every VEHICLE_BUS_TELEMETRY_PERIODS.
+ *   VehicleForce and VehicleMoment every VEHICLE_BUS_TELEMETRY_PERIODS, VehicleDisturbance
+ *   (observer estimate) as often, half a telemetry period later;
+ * - OperatorCommand set_source -> the core's disturbance source (op.source_received), and
+ *   DisturbanceWrench (X, Y, N) -> the measured disturbance.
  *
- * The DBC carries no weights, disturbance source or measured disturbance: on the bus those
- * keep their start-up values (the parameter file's weights, source zero); the SIL interface
+ * The DBC carries no weights: on the bus they keep the parameter file's; the SIL interface
  * (vehicle_sil.h) sets them.
  */
 #ifndef VEHICLE_BUS_H
