@@ -204,7 +204,10 @@ def _cmd_pil(args: argparse.Namespace) -> int:
         return _err(str(exc))
     from codegen.outdir import OutputDirError, prepare_output_dir
 
-    out = args.out or Path("out") / "pil" / f"{args.scenario}-{args.mode}"
+    if args.scenario != "disturbance" and args.compensation != "none":
+        return _err("--compensation applies to the disturbance scenario only")
+    suffix = "" if args.compensation == "none" else f"-{args.compensation}"
+    out = args.out or Path("out") / "pil" / f"{args.scenario}-{args.mode}{suffix}"
     try:
         prepare_output_dir(out)
     except OutputDirError as exc:
@@ -235,7 +238,8 @@ def _cmd_pil(args: argparse.Namespace) -> int:
             return _err(str(exc))
     try:
         run = run_pil(model, loop, args.scenario, args.mode, duration, plant=args.plant,
-                      image=image, fmu_path=fmu_path, progress=say)
+                      image=image, fmu_path=fmu_path, progress=say,
+                      compensation=args.compensation)
     except (PilError, fb.FirmwareError) as exc:  # the run itself failed, not the input: 1
         print(f"uvms: error: processor-in-the-loop run failed: {exc}", file=sys.stderr)
         return 1
@@ -248,10 +252,10 @@ def _cmd_pil(args: argparse.Namespace) -> int:
           "instructions per period: not reported over the link (see `uvms firmware report`)")
     say("Python closed loop (reference)")
     t0 = time.perf_counter()
-    ref = loop.run(pil_case(model, args.scenario, args.mode, duration))
+    ref = loop.run(pil_case(model, args.scenario, args.mode, duration, args.compensation))
     print(f"Python reference: {time.perf_counter() - t0:.1f} s wall")
     cmp = pil_check.compare(model, run.result, ref, args.scenario, args.mode,
-                               run.fault_time)
+                            run.fault_time, args.compensation)
     for line in cmp.lines():
         print(line)
     from validation.pil_report import FIGURE, overlay_figure, refresh_pil_section
@@ -328,6 +332,11 @@ def add_firmware_parser(sub: argparse._SubParsersAction) -> None:
                    help="seconds of the task (default: the parameter file's task duration)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output directory (default: out/pil/<scenario>-<mode>)")
+    p.add_argument("--compensation", default="none", choices=("none", "measured", "observer"),
+                   help="disturbance scenario: the firmware's compensation source (none: the "
+                        "default; measured: DisturbanceWrench frames of the known disturbance; "
+                        "observer: the firmware's disturbance observer), compared with the "
+                        "Python case compensating the same way")
     p.add_argument("--plant", default="fmu", choices=PIL_PLANTS,
                    help="fmu: the plant FMU built from generated_c/ (default; 1.6x faster per "
                         "period, scripts/bench_pil.py); casadi: the Python closed loop's "

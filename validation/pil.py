@@ -30,9 +30,13 @@ true state at t_k and applies its torques exactly; the PIL loop adds the float c
 bus quantisation, the one period the joint feedback is old, the torque loops' dynamics and
 sensor noise, and the thrusters' pulse quantisation.
 
-The disturbance scenario: the bus carries no disturbance measurement (uvms_bus.dbc has no such
-message), so the image runs with its default source "zero" (no compensation) and the
-disturbance acts on the plant only; the reference is the Python case without compensation.
+The disturbance scenario, ``compensation``: "none" (the image's default source: the
+disturbance acts on the plant only; the reference is the Python case without compensation),
+"measured" (the handshake selects source measured with OperatorCommand set_source and every
+period carries the scenario's disturbance in a DisturbanceWrench frame, X Y N at 0.01 N: the
+known disturbance thruster; reference: the Python case compensating the known f_d) or
+"observer" (source observer: the firmware's disturbance observer, sliced over 7 periods;
+reference: the Python case with its observer run every period, "observer-compensation").
 """
 
 from __future__ import annotations
@@ -57,7 +61,11 @@ from firmware.tools.vehicle_sil import (
     FAULTED,
     HOST,
     SET_MODE,
+    SET_SOURCE,
     SIM,
+    SOURCE_MEASURED,
+    SOURCE_NONE,
+    SOURCE_OBSERVER,
     START,
     WORKING_ARM,
     BusCodec,
@@ -75,6 +83,8 @@ from .thruster_allocation import Allocator
 PIL_MODES = {"cooperative": "cooperative", "non-cooperative": "non-cooperative",
              "vehicle-only": "vehicle-compensation"}
 WRENCH_SOURCES = ("pulses", "telemetry")
+# --compensation of the disturbance scenario -> OperatorCommand.source
+COMPENSATIONS = {"none": SOURCE_NONE, "measured": SOURCE_MEASURED, "observer": SOURCE_OBSERVER}
 DEFAULT_WRENCH_SOURCE = "pulses"
 MAX_HANDSHAKE_PERIODS = 200  # the hash check needs 8 words per module, one per period
 IDLE_AFTER_ARM = 2  # periods between ARM and START: the modules take the enable
@@ -88,18 +98,31 @@ def default_image() -> Path:
     return fb.build_dir("qemu-mps2-an386") / "vehicle" / "vehicle.elf"
 
 
-def pil_case(model: UVMSModel, scenario: str, mode: str, duration: float) -> ClosedLoopCase:
+def pil_case(model: UVMSModel, scenario: str, mode: str, duration: float,
+             compensation: str = "none") -> ClosedLoopCase:
     """The Python closed-loop case the PIL run reproduces (module docstring)."""
     if scenario not in SCENARIO_NAMES:
         raise ValueError(f"unknown scenario {scenario!r} (known: {', '.join(SCENARIO_NAMES)})")
     if mode not in PIL_MODES:
         raise ValueError(f"unknown mode {mode!r} (known: {', '.join(PIL_MODES)})")
+    if compensation not in COMPENSATIONS:
+        raise ValueError(f"unknown compensation {compensation!r} (known: "
+                         f"{', '.join(COMPENSATIONS)})")
     ctrl_mode = PIL_MODES[mode]
     if scenario == "valve-turn":
+        if compensation != "none":
+            raise ValueError("the valve-turn scenario has no disturbance to compensate")
         return ClosedLoopCase(ctrl_mode, mode=ctrl_mode, duration=duration)
-    name = "no-compensation" if mode == "cooperative" else f"{ctrl_mode}-no-compensation"
-    return ClosedLoopCase(name, mode=ctrl_mode, disturbance=model.params.disturbance.wrench,
-                          compensate=False, duration=duration)
+    f = model.params.disturbance.wrench
+    prefix = "" if mode == "cooperative" else f"{ctrl_mode}-"
+    if compensation == "none":
+        return ClosedLoopCase(f"{prefix}no-compensation", mode=ctrl_mode, disturbance=f,
+                              compensate=False, duration=duration)
+    if compensation == "measured":
+        return ClosedLoopCase(f"{prefix}measured-compensation", mode=ctrl_mode, disturbance=f,
+                              compensate=True, duration=duration)
+    return ClosedLoopCase(f"{prefix}observer-compensation", mode=ctrl_mode, disturbance=f,
+                          compensate=True, observer=True, duration=duration)
 
 
 @dataclass
@@ -113,6 +136,8 @@ class FirmwareLog:
     valve_telemetry: np.ndarray  # (N,) last VehicleValve.valve_angle (rad)
     state: np.ndarray  # (N,) last VehicleStatus.state
     joint_state: np.ndarray  # (N, 6) the modules' states (joint_sil.h)
+    f_d_hat: np.ndarray  # (N, 2) last VehicleDisturbance estimate X, Y (N)
+    unexplained: np.ndarray  # (N,) its max |r_unexplained| (N m)
 
 
 @dataclass
@@ -130,6 +155,7 @@ class PilRun:
     wall_seconds: float = 0.0  # the task periods (not the handshake, not the set-up)
     setup_seconds: float = 0.0
     extra: dict[str, object] = field(default_factory=dict)
+    compensation: str = "none"  # disturbance scenario: COMPENSATIONS
 
 
 def _module_of(frame: Frame) -> int:
@@ -159,6 +185,10 @@ class _Host:
         self.mode = -1
         self.hash_queries = 0
         self.enables: list[int] = []
+        self.measured: tuple[float, float, float] | None = None  # DisturbanceWrench X Y N
+        self.f_d_hat = np.zeros(2)  # last VehicleDisturbance estimate X, Y
+        self.unexplained = 0.0  # its max |r_unexplained|
+        self.source = -1
 
     def _log(self, direction: bytes, frames: list[Frame]) -> None:
         for f in frames:
@@ -179,12 +209,17 @@ class _Host:
                 c.encode("NavAngularVelocity", HOST, p=nu[3], q=nu[4], r=nu[5])]
 
     def exchange(self, vehicle: VehicleQemu, q: np.ndarray, zeta: np.ndarray,
-                 command: tuple[int, int] | None) -> list[Frame]:
-        """One period: frames to the image, its answer decoded and routed to the modules."""
+                 command: tuple[int, int] | tuple[int, int, int] | None) -> list[Frame]:
+        """One period: frames to the image, its answer decoded and routed to the modules.
+        ``command``: (command, mode) or (command, mode, source)."""
         sent = [*self.pending, *self.nav_frames(q, zeta)]
+        if self.measured is not None:
+            fx, fy, mz = self.measured
+            sent.append(self.codec.encode("DisturbanceWrench", HOST, fx=fx, fy=fy, mz=mz))
         if command is not None:
+            source = command[2] if len(command) > 2 else 0
             sent.append(self.codec.encode("OperatorCommand", HOST, command=command[0],
-                                          mode=command[1]))
+                                          mode=command[1], source=source))
         self.pending = []
         got = vehicle.period(sent)
         self._log(b">", sent)
@@ -219,6 +254,10 @@ class _Host:
                     self.state, self.mode = int(v["state"]), int(v["mode"])
                 elif name == "VehicleValve":
                     self.valve_telemetry = float(v["valve_angle"])
+                elif name == "VehicleDisturbance":
+                    self.f_d_hat[:] = [v["fx_hat"], v["fy_hat"]]
+                    self.unexplained = float(v["unexplained"])
+                    self.source = int(v["source"])
         return got
 
     def joint_period(self, q: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -237,11 +276,12 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
             plant: str = "casadi", image: Path | None = None, fmu_path: Path | None = None,
             wrench_source: str = DEFAULT_WRENCH_SOURCE,
             progress: Callable[[str], None] | None = None,
-            tamper: Callable[[np.ndarray], np.ndarray] | None = None) -> PilRun:
+            tamper: Callable[[np.ndarray], np.ndarray] | None = None,
+            compensation: str = "none") -> PilRun:
     """One PIL run (module docstring). ``tamper`` changes the efforts [wrench, joint torques]
     before they reach the plant: a broken host wiring for the tests that the comparison
     catches it."""
-    case = pil_case(model, scenario, mode, duration)
+    case = pil_case(model, scenario, mode, duration, compensation)
     if plant not in PLANTS:
         raise ValueError(f"unknown plant {plant!r} (known: {', '.join(PLANTS)})")
     if wrench_source not in WRENCH_SOURCES:
@@ -274,7 +314,8 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
     out_tau = np.empty((n, lay.n_r))
     out_res = np.zeros(n)
     fw = FirmwareLog(np.empty((n, 6)), np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 6)),
-                     np.empty(n), np.empty(n, int), np.empty((n, 6), int))
+                     np.empty(n), np.empty(n, int), np.empty((n, 6), int), np.zeros((n, 2)),
+                     np.zeros(n))
     try:
         vehicle = VehicleQemu(image, codec)
     except fb.FirmwareError as exc:
@@ -294,6 +335,11 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
             periods += 1
 
         idle((SET_MODE, mode_value))
+        if compensation != "none":
+            if compensation == "measured":
+                f = np.asarray(case.disturbance, float)
+                host.measured = (float(f[0]), float(f[1]), float(f[5]))
+            idle((SET_SOURCE, 0, COMPENSATIONS[compensation]))
         while True:
             idle(None)
             if host.hash_queries == 0:
@@ -334,6 +380,8 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
             fw.wrench_telemetry[k], fw.valve_telemetry[k] = host.wrench_telemetry, \
                 host.valve_telemetry
             fw.state[k] = host.state
+            fw.f_d_hat[k] = host.f_d_hat
+            fw.unexplained[k] = host.unexplained
             if host.mode not in (-1, mode_value):
                 raise PilError(f"the image runs controller mode {host.mode}, the run asked for "
                                f"{mode_value} ({case.mode})")
@@ -350,15 +398,29 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
                 progress(f"t = {t:6.2f} s of {duration:g} s, {k} periods, {wall:6.1f} s wall "
                          f"({1e3 * wall / k:.2f} ms per period)")
         wall = time.perf_counter() - t0
+        if compensation != "none" and host.source != COMPENSATIONS[compensation]:
+            raise PilError(f"the image reports compensation source {host.source}, the run "
+                           f"asked for {COMPENSATIONS[compensation]} ({compensation})")
         rc = vehicle.close()
     if rc != 0:
         raise PilError(f"the vehicle image exited with status {rc}")
+    extra: dict[str, np.ndarray] = {}
+    if case.observer:
+        # The firmware's estimate as its VehicleDisturbance telemetry reports it (50 Hz, held):
+        # X, Y of f_d_hat, and max |r_unexplained| in the first column of r_unexplained.
+        f_hat = np.zeros((n, 6))
+        f_hat[:, :2] = fw.f_d_hat
+        unex = np.zeros((n, lay.n_w))
+        unex[:, 0] = fw.unexplained
+        extra = {"f_d_hat": f_hat, "r_unexplained": unex}
     result = ClosedLoopResult(case=case, t=np.arange(n) * dt, q_all=out_q, q_u_dot=out_qd,
-                              q_all_d=out_qdes, q_v_d=out_qvd, tau_r=out_tau, residual=out_res)
+                              q_all_d=out_qdes, q_v_d=out_qvd, tau_r=out_tau, residual=out_res,
+                              **extra)
     return PilRun(result=result, firmware=fw, scenario=scenario, mode=mode, plant=plant,
                   wrench_source=wrench_source, handshake_periods=handshake,
                   frames_sha256=host.digest.hexdigest(), frames_exchanged=host.frames,
-                  fault_time=fault_time, wall_seconds=wall, setup_seconds=setup)
+                  fault_time=fault_time, wall_seconds=wall, setup_seconds=setup,
+                  compensation=compensation)
 
 
 def stderr_progress(label: str) -> Callable[[str], None]:

@@ -51,11 +51,20 @@ TOLERANCES = {
     # slightly out of phase), no thrust
     "disturbance/non-cooperative": {"valve_angle": 6e-3, "joint_torque": 1.5,
                                     "wrench_planar": 1.4, "wrench_out_of_plane": 6.0},
+    # PROVISIONAL
+    "disturbance+measured": {"valve_angle": 6e-3, "joint_torque": 0.6, "wrench_planar": 1.4,
+                             "wrench_out_of_plane": 6.0},
+    "disturbance+observer": {"valve_angle": 6e-3, "joint_torque": 0.6, "wrench_planar": 1.4,
+                             "wrench_out_of_plane": 6.0},
 }
 
 
-def tolerances(scenario: str, mode: str) -> dict[str, float]:
-    """The bounds of a run (``mode``: the PIL command's name, validation.pil.PIL_MODES)."""
+def tolerances(scenario: str, mode: str, compensation: str = "none") -> dict[str, float]:
+    """The bounds of a run (``mode``: the PIL command's name, validation.pil.PIL_MODES;
+    ``compensation``: validation.pil.COMPENSATIONS, disturbance scenario)."""
+    if compensation != "none":
+        key = f"{scenario}+{compensation}"
+        return dict(TOLERANCES.get(f"{key}/{mode}", TOLERANCES[key]))
     return dict(TOLERANCES.get(f"{scenario}/{mode}", TOLERANCES[scenario]))
 
 
@@ -99,7 +108,8 @@ def _worst(diff: np.ndarray, t: np.ndarray, labels: list[str]) -> tuple[float, s
 
 
 def compare(model: UVMSModel, pil: ClosedLoopResult, ref: ClosedLoopResult, scenario: str,
-            mode: str, fault_time: float | None = None) -> PilComparison:
+            mode: str, fault_time: float | None = None,
+            compensation: str = "none") -> PilComparison:
     """max |PIL - Python| per quantity against ``tolerances(scenario, mode)`` (the PIL run's
     scenario and mode); ``fault_time`` (PilRun.fault_time) fails the comparison."""
     if pil.t.shape != ref.t.shape:
@@ -115,7 +125,7 @@ def compare(model: UVMSModel, pil: ClosedLoopResult, ref: ClosedLoopResult, scen
             ("wrench_out_of_plane", pil.tau_r[:, oop], ref.tau_r[:, oop],
              [VEHICLE_AXES[i] for i in oop])):
         errors[key], where[key] = _worst(a - b, pil.t, labels)
-    return PilComparison(errors, where, tolerances(scenario, mode), fault_time)
+    return PilComparison(errors, where, tolerances(scenario, mode, compensation), fault_time)
 
 
 def output_dir(root: Path, scenario: str, mode: str) -> Path:
@@ -128,7 +138,8 @@ def write_firmware_csv(path: Path, run: PilRun) -> None:
     joints = ("W1", "W2", "W3", "C1", "C2", "C3")
     header = (["t", "state"] + [f"cmd_{j}" for j in joints] + [f"esc{i}" for i in range(4)]
               + [f"servo{i}" for i in range(4)] + [f"wrench_{a}" for a in VEHICLE_AXES]
-              + ["valve_telemetry"] + [f"module_state_{j}" for j in joints])
+              + ["valve_telemetry"] + [f"module_state_{j}" for j in joints]
+              + ["f_d_hat_X", "f_d_hat_Y"])
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
@@ -138,6 +149,7 @@ def write_firmware_csv(path: Path, run: PilRun) -> None:
                                           *fw.servo_pulse_us[k], *fw.wrench_telemetry[k],
                                           fw.valve_telemetry[k])]
             row += [str(int(s)) for s in fw.joint_state[k]]
+            row += [f"{x:.12g}" for x in fw.f_d_hat[k]]
             w.writerow(row)
 
 
@@ -160,7 +172,8 @@ def write_outputs(out_dir: Path, model: UVMSModel, run: PilRun, ref: ClosedLoopR
         "controller_rate_hz": model.params.controller.rate_hz,
         "cases": {name: summarize_case(model, run.result),
                   f"{name}-python": summarize_case(model, ref)},
-        "pil": {"mode": run.mode, "case": name, "plant": run.plant,
+        "pil": {"mode": run.mode, "compensation": run.compensation, "case": name,
+                "plant": run.plant,
                 "wrench_source": run.wrench_source, "duration": float(run.result.t[-1]),
                 "periods": int(run.result.t.size), "handshake_periods": run.handshake_periods,
                 "frames_exchanged": run.frames_exchanged, "frames_sha256": run.frames_sha256,

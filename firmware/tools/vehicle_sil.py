@@ -36,7 +36,9 @@ JOINTS = ("W1", "W2", "W3", "C1", "C2", "C3")
 # fw_bus (fw/can_frame.h)
 WORKING_ARM, CLAMPING_ARM, HOST, SIM = 0, 1, 2, 3
 # vehicle_command and vehicle_state (vehicle_app.h)
-ARM, DISARM, START, STOP, CLEAR_FAULTS, SET_MODE = 1, 2, 3, 4, 5, 6
+ARM, DISARM, START, STOP, CLEAR_FAULTS, SET_MODE, SET_SOURCE = 1, 2, 3, 4, 5, 6, 7
+# OperatorCommand.source (uvms_bus.dbc) = vehicle_disturbance_source
+SOURCE_NONE, SOURCE_MEASURED, SOURCE_OBSERVER = 0, 1, 2
 IDLE, ARMED, RUNNING, DONE, FAULTED = 0, 1, 2, 3, 4
 
 

@@ -7339,36 +7339,6 @@ int uvms_disturbance_observer(const uvms_disturbance_observer_in *in, uvms_distu
     return UVMS_OK;
 }
 
-static void (*const uvms_disturbance_observer_steps[UVMS_DISTURBANCE_OBSERVER_N_STEPS])(const uvms_disturbance_observer_in *restrict, uvms_disturbance_observer_out *restrict, double *restrict) = {
-    uvms_disturbance_observer_eval_0,
-    uvms_disturbance_observer_eval_1,
-    uvms_disturbance_observer_eval_2,
-    uvms_disturbance_observer_eval_3,
-    uvms_disturbance_observer_eval_4,
-    uvms_disturbance_observer_eval_5,
-    uvms_disturbance_observer_eval_6,
-    uvms_disturbance_observer_eval_7,
-    uvms_disturbance_observer_eval_8,
-    uvms_disturbance_observer_eval_9,
-    uvms_disturbance_observer_eval_10,
-    uvms_disturbance_observer_eval_11,
-    uvms_disturbance_observer_eval_12,
-    uvms_disturbance_observer_eval_13,
-    uvms_disturbance_observer_eval_14,
-    uvms_disturbance_observer_eval_15,
-    uvms_disturbance_observer_eval_16,
-    uvms_disturbance_observer_eval_17,
-    uvms_disturbance_observer_eval_18,
-    uvms_disturbance_observer_eval_19,
-    uvms_disturbance_observer_eval_20,
-    uvms_disturbance_observer_eval_21,
-    uvms_disturbance_observer_eval_22,
-    uvms_disturbance_observer_eval_23,
-    uvms_disturbance_observer_eval_24,
-    uvms_disturbance_observer_eval_25,
-    uvms_disturbance_observer_eval_26,
-};
-
 int uvms_disturbance_observer_begin(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work)
 {
     if (!in || !out || !work) return UVMS_ERR_NULL_ARGUMENT;
@@ -7385,8 +7355,38 @@ int uvms_disturbance_observer_begin(const uvms_disturbance_observer_in *in, uvms
 
 void uvms_disturbance_observer_step(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work, int step)
 {
-    if (in && out && work && step >= 0 && step < UVMS_DISTURBANCE_OBSERVER_N_STEPS) {
-        uvms_disturbance_observer_steps[step](in, out, work->w);
+    /* a switch, not a table of function pointers: no static data (the functions are
+       reentrant, tests/test_codegen.py test_no_mutable_static_state) */
+    if (!in || !out || !work) return;
+    switch (step) {
+    case 0: uvms_disturbance_observer_eval_0(in, out, work->w); break;
+    case 1: uvms_disturbance_observer_eval_1(in, out, work->w); break;
+    case 2: uvms_disturbance_observer_eval_2(in, out, work->w); break;
+    case 3: uvms_disturbance_observer_eval_3(in, out, work->w); break;
+    case 4: uvms_disturbance_observer_eval_4(in, out, work->w); break;
+    case 5: uvms_disturbance_observer_eval_5(in, out, work->w); break;
+    case 6: uvms_disturbance_observer_eval_6(in, out, work->w); break;
+    case 7: uvms_disturbance_observer_eval_7(in, out, work->w); break;
+    case 8: uvms_disturbance_observer_eval_8(in, out, work->w); break;
+    case 9: uvms_disturbance_observer_eval_9(in, out, work->w); break;
+    case 10: uvms_disturbance_observer_eval_10(in, out, work->w); break;
+    case 11: uvms_disturbance_observer_eval_11(in, out, work->w); break;
+    case 12: uvms_disturbance_observer_eval_12(in, out, work->w); break;
+    case 13: uvms_disturbance_observer_eval_13(in, out, work->w); break;
+    case 14: uvms_disturbance_observer_eval_14(in, out, work->w); break;
+    case 15: uvms_disturbance_observer_eval_15(in, out, work->w); break;
+    case 16: uvms_disturbance_observer_eval_16(in, out, work->w); break;
+    case 17: uvms_disturbance_observer_eval_17(in, out, work->w); break;
+    case 18: uvms_disturbance_observer_eval_18(in, out, work->w); break;
+    case 19: uvms_disturbance_observer_eval_19(in, out, work->w); break;
+    case 20: uvms_disturbance_observer_eval_20(in, out, work->w); break;
+    case 21: uvms_disturbance_observer_eval_21(in, out, work->w); break;
+    case 22: uvms_disturbance_observer_eval_22(in, out, work->w); break;
+    case 23: uvms_disturbance_observer_eval_23(in, out, work->w); break;
+    case 24: uvms_disturbance_observer_eval_24(in, out, work->w); break;
+    case 25: uvms_disturbance_observer_eval_25(in, out, work->w); break;
+    case 26: uvms_disturbance_observer_eval_26(in, out, work->w); break;
+    default: break;
     }
 }
 

@@ -7358,36 +7358,6 @@ int uvmsf_disturbance_observer(const uvmsf_disturbance_observer_in *in, uvmsf_di
     return UVMS_OK;
 }
 
-static void (*const uvmsf_disturbance_observer_steps[UVMSF_DISTURBANCE_OBSERVER_N_STEPS])(const uvmsf_disturbance_observer_in *restrict, uvmsf_disturbance_observer_out *restrict, float *restrict) = {
-    uvmsf_disturbance_observer_eval_0,
-    uvmsf_disturbance_observer_eval_1,
-    uvmsf_disturbance_observer_eval_2,
-    uvmsf_disturbance_observer_eval_3,
-    uvmsf_disturbance_observer_eval_4,
-    uvmsf_disturbance_observer_eval_5,
-    uvmsf_disturbance_observer_eval_6,
-    uvmsf_disturbance_observer_eval_7,
-    uvmsf_disturbance_observer_eval_8,
-    uvmsf_disturbance_observer_eval_9,
-    uvmsf_disturbance_observer_eval_10,
-    uvmsf_disturbance_observer_eval_11,
-    uvmsf_disturbance_observer_eval_12,
-    uvmsf_disturbance_observer_eval_13,
-    uvmsf_disturbance_observer_eval_14,
-    uvmsf_disturbance_observer_eval_15,
-    uvmsf_disturbance_observer_eval_16,
-    uvmsf_disturbance_observer_eval_17,
-    uvmsf_disturbance_observer_eval_18,
-    uvmsf_disturbance_observer_eval_19,
-    uvmsf_disturbance_observer_eval_20,
-    uvmsf_disturbance_observer_eval_21,
-    uvmsf_disturbance_observer_eval_22,
-    uvmsf_disturbance_observer_eval_23,
-    uvmsf_disturbance_observer_eval_24,
-    uvmsf_disturbance_observer_eval_25,
-    uvmsf_disturbance_observer_eval_26,
-};
-
 int uvmsf_disturbance_observer_begin(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work)
 {
     if (!in || !out || !work) return UVMS_ERR_NULL_ARGUMENT;
@@ -7404,8 +7374,38 @@ int uvmsf_disturbance_observer_begin(const uvmsf_disturbance_observer_in *in, uv
 
 void uvmsf_disturbance_observer_step(const uvmsf_disturbance_observer_in *in, uvmsf_disturbance_observer_out *out, uvmsf_disturbance_observer_work *work, int step)
 {
-    if (in && out && work && step >= 0 && step < UVMSF_DISTURBANCE_OBSERVER_N_STEPS) {
-        uvmsf_disturbance_observer_steps[step](in, out, work->w);
+    /* a switch, not a table of function pointers: no static data (the functions are
+       reentrant, tests/test_codegen.py test_no_mutable_static_state) */
+    if (!in || !out || !work) return;
+    switch (step) {
+    case 0: uvmsf_disturbance_observer_eval_0(in, out, work->w); break;
+    case 1: uvmsf_disturbance_observer_eval_1(in, out, work->w); break;
+    case 2: uvmsf_disturbance_observer_eval_2(in, out, work->w); break;
+    case 3: uvmsf_disturbance_observer_eval_3(in, out, work->w); break;
+    case 4: uvmsf_disturbance_observer_eval_4(in, out, work->w); break;
+    case 5: uvmsf_disturbance_observer_eval_5(in, out, work->w); break;
+    case 6: uvmsf_disturbance_observer_eval_6(in, out, work->w); break;
+    case 7: uvmsf_disturbance_observer_eval_7(in, out, work->w); break;
+    case 8: uvmsf_disturbance_observer_eval_8(in, out, work->w); break;
+    case 9: uvmsf_disturbance_observer_eval_9(in, out, work->w); break;
+    case 10: uvmsf_disturbance_observer_eval_10(in, out, work->w); break;
+    case 11: uvmsf_disturbance_observer_eval_11(in, out, work->w); break;
+    case 12: uvmsf_disturbance_observer_eval_12(in, out, work->w); break;
+    case 13: uvmsf_disturbance_observer_eval_13(in, out, work->w); break;
+    case 14: uvmsf_disturbance_observer_eval_14(in, out, work->w); break;
+    case 15: uvmsf_disturbance_observer_eval_15(in, out, work->w); break;
+    case 16: uvmsf_disturbance_observer_eval_16(in, out, work->w); break;
+    case 17: uvmsf_disturbance_observer_eval_17(in, out, work->w); break;
+    case 18: uvmsf_disturbance_observer_eval_18(in, out, work->w); break;
+    case 19: uvmsf_disturbance_observer_eval_19(in, out, work->w); break;
+    case 20: uvmsf_disturbance_observer_eval_20(in, out, work->w); break;
+    case 21: uvmsf_disturbance_observer_eval_21(in, out, work->w); break;
+    case 22: uvmsf_disturbance_observer_eval_22(in, out, work->w); break;
+    case 23: uvmsf_disturbance_observer_eval_23(in, out, work->w); break;
+    case 24: uvmsf_disturbance_observer_eval_24(in, out, work->w); break;
+    case 25: uvmsf_disturbance_observer_eval_25(in, out, work->w); break;
+    case 26: uvmsf_disturbance_observer_eval_26(in, out, work->w); break;
+    default: break;
     }
 }
 

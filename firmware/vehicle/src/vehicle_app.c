@@ -694,9 +694,15 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
     for (i = 0; i < VEHICLE_N_JOINTS; ++i) {
         out->telemetry.tau_r[VEHICLE_N_BODY + i] = out->joints[i].torque_nm;
     }
-    /* What acted over this period as far as the vehicle knows: the observer's next input. */
+    /* What acted over this period as far as the vehicle knows, the observer's next input: the
+     * body wrench the allocated thrusts give (not the demanded one: while a servo turns, the
+     * allocation withholds thrust, and the demanded wrench would read as a disturbance) and
+     * the joint torques sent. */
     if (app->obs_running) {
-        for (i = 0; i < UVMS_N_R; ++i) {
+        for (i = 0; i < VEHICLE_N_BODY; ++i) {
+            app->obs_tau_sum[i] += out->telemetry.thrust_wrench[i];
+        }
+        for (i = VEHICLE_N_BODY; i < UVMS_N_R; ++i) {
             app->obs_tau_sum[i] += out->telemetry.tau_r[i];
         }
         ++app->obs_periods;

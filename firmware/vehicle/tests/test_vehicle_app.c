@@ -663,6 +663,18 @@ static void setup_idle_observer(uint8_t steps)
     g_in.op.source_received = false;
 }
 
+/* The observer's tau_r of a period: the allocated thrusts' wrench and the joint torques sent. */
+static void observer_tau(const vehicle_outputs *o, float tau[UVMS_N_R])
+{
+    int i;
+    for (i = 0; i < VEHICLE_N_BODY; ++i) {
+        tau[i] = o->telemetry.thrust_wrench[i];
+    }
+    for (i = VEHICLE_N_BODY; i < UVMS_N_R; ++i) {
+        tau[i] = o->telemetry.tau_r[i];
+    }
+}
+
 static int same(const float *a, const float *b, int n)
 {
     int i;
@@ -702,14 +714,14 @@ static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
         for (i = 0; i < UVMS_N_U; ++i) {
             state[i] = g_in.joints[i].rate_rad_s;
         }
-        memcpy(tau_prev, g_out.telemetry.tau_r, sizeof tau_prev);
+        observer_tau(&g_out, tau_prev);
         for (i = 0; i < VEHICLE_N_BODY; ++i) {
             FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f);
         }
         for (k = 1; k <= 40; ++k) {
             vehicle_app_period(&g_app, &g_in, &g_out);
             observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
-            memcpy(tau_prev, g_out.telemetry.tau_r, sizeof tau_prev);
+            observer_tau(&g_out, tau_prev);
             FW_CHECK(same(g_out.telemetry.f_d_hat, f_ref, VEHICLE_N_BODY));
             if (k == 1) {
                 if (round == 0) {
@@ -739,13 +751,13 @@ static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
     }
     vts_command(&g_app, &g_in, VEHICLE_CMD_START, &g_out);
     observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
-    memcpy(tau_prev, g_out.telemetry.tau_r, sizeof tau_prev);
+    observer_tau(&g_out, tau_prev);
     FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
     for (k = 0; k < 100; ++k) {
         track();
         vehicle_app_period(&g_app, &g_in, &g_out);
         observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
-        memcpy(tau_prev, g_out.telemetry.tau_r, sizeof tau_prev);
+        observer_tau(&g_out, tau_prev);
         FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
         FW_CHECK(same(g_out.telemetry.f_d_hat, f_ref, VEHICLE_N_BODY));
         FW_CHECK(same(g_out.telemetry.f_d, f_ref, VEHICLE_N_BODY)); /* what was compensated */
@@ -760,7 +772,8 @@ static void test_observer_sliced_over_periods(void)
 {
     const int every = (UVMSF_DISTURBANCE_OBSERVER_N_STEPS + 3) / 4;
     float state[VEHICLE_OBSERVER_STATE], f_ref[VEHICLE_N_BODY], f_now[VEHICLE_N_BODY];
-    float tau_sum[UVMS_N_R], tau_mean[UVMS_N_R], q_cap[UVMS_N_ALL], dt_cap = 0.0f;
+    float tau_sum[UVMS_N_R], tau_mean[UVMS_N_R], tau_now[UVMS_N_R], q_cap[UVMS_N_ALL];
+    float dt_cap = 0.0f;
     vehicle_inputs cap;
     int k, i, n = 0, updates = 0;
     FW_CHECK(every > 1);
@@ -773,7 +786,7 @@ static void test_observer_sliced_over_periods(void)
     for (i = 0; i < UVMS_N_U; ++i) {
         state[i] = g_in.joints[i].rate_rad_s;
     }
-    memcpy(tau_sum, g_out.telemetry.tau_r, sizeof tau_sum); /* the ARM period's (0) */
+    observer_tau(&g_out, tau_sum); /* the ARM period's (0) */
     n = 1;
     memset(f_now, 0, sizeof f_now);
     /* j = 0: the START period, which opens the first evaluation (over the ARM period) */
@@ -802,8 +815,9 @@ static void test_observer_sliced_over_periods(void)
             memcpy(f_now, f_ref, sizeof f_now);
             ++updates;
         }
+        observer_tau(&g_out, tau_now);
         for (i = 0; i < UVMS_N_R; ++i) {
-            tau_sum[i] += g_out.telemetry.tau_r[i];
+            tau_sum[i] += tau_now[i];
         }
         ++n;
         FW_CHECK(same(g_out.telemetry.f_d_hat, f_now, VEHICLE_N_BODY));
