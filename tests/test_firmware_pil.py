@@ -92,6 +92,33 @@ def test_a_broken_loop_exceeds_the_tolerances(short_run, model, loop):
     assert cmp.errors["wrench_planar"] > TOL["wrench_planar"]
 
 
+def test_disturbance_compensation_over_the_bus(built, model, loop):
+    """The disturbance scenario with compensation selected over the bus (set_source): measured
+    (DisturbanceWrench every period) within its tolerances of the Python case compensating the
+    known f_d, with other efforts than without the frames; observer: the image reports source
+    observer and a nonzero estimate over VehicleDisturbance."""
+    dur = 1.5
+    run = pil.run_pil(model, loop, "disturbance", "cooperative", dur, compensation="measured")
+    assert run.fault_time is None and run.compensation == "measured"
+    ref = loop.run(pil.pil_case(model, "disturbance", "cooperative", dur, "measured"))
+    assert ref.case.compensate and not ref.case.observer
+    cmp = pil_check.compare(model, run.result, ref, "disturbance", "cooperative",
+                            run.fault_time, "measured")
+    assert cmp.passed, cmp.lines()
+    # The frames do change the compensation: the same run without them (source none) commands
+    # other efforts. (Over 1.5 s the tolerances, set by the servo transient of the first 0.3 s,
+    # do not tell the two apart: docs/firmware_pil.md.)
+    bare = pil.run_pil(model, loop, "disturbance", "cooperative", dur)
+    diff = np.abs(run.result.tau_r - bare.result.tau_r)
+    assert diff[:, :6].max() > 2.0 and diff[:, 6:].max() > 0.2, (diff.max(axis=0))
+    obs = pil.run_pil(model, loop, "disturbance", "cooperative", 0.5, compensation="observer")
+    assert obs.fault_time is None
+    assert obs.result.f_d_hat is not None
+    assert np.max(np.abs(obs.firmware.f_d_hat)) > 1.0  # the estimate reached the telemetry
+    with pytest.raises(ValueError, match="no disturbance"):
+        pil.pil_case(model, "valve-turn", "cooperative", dur, "measured")
+
+
 def test_two_runs_are_identical(built, model, loop, tmp_path):
     ref = loop.run(pil.pil_case(model, "valve-turn", "cooperative", 0.3))
     outs = []

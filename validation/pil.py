@@ -412,7 +412,8 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
         f_hat[:, :2] = fw.f_d_hat
         unex = np.zeros((n, lay.n_w))
         unex[:, 0] = fw.unexplained
-        extra = {"f_d_hat": f_hat, "r_unexplained": unex}
+        extra = {"f_d_hat": f_hat, "r_unexplained": unex,
+                 "f_d": np.tile(np.asarray(case.disturbance, float), (n, 1))}
     result = ClosedLoopResult(case=case, t=np.arange(n) * dt, q_all=out_q, q_u_dot=out_qd,
                               q_all_d=out_qdes, q_v_d=out_qvd, tau_r=out_tau, residual=out_res,
                               **extra)

@@ -51,11 +51,21 @@ TOLERANCES = {
     # slightly out of phase), no thrust
     "disturbance/non-cooperative": {"valve_angle": 6e-3, "joint_torque": 1.5,
                                     "wrench_planar": 1.4, "wrench_out_of_plane": 6.0},
-    # PROVISIONAL
-    "disturbance+measured": {"valve_angle": 6e-3, "joint_torque": 0.6, "wrench_planar": 1.4,
-                             "wrench_out_of_plane": 6.0},
-    "disturbance+observer": {"valve_angle": 6e-3, "joint_torque": 0.6, "wrench_planar": 1.4,
-                             "wrench_out_of_plane": 6.0},
+    # Compensation over the bus (--compensation), cooperative, 30 s, casadi plant.
+    # measured (DisturbanceWrench): valve 3.26e-3, joints 0.614 (C1, 0.11 s), planar 2.61 (N,
+    # t = 0), Z K M 7.05 (0.27 s); after the first second 3.26e-3 / 0.221 / 0.782 / 0: the
+    # Python loop applies the 20 N compensation at t = 0, the thrusters only once their servos
+    # have turned (the arms carry it meanwhile, the tilting thrusters push out of the plane).
+    "disturbance+measured": {"valve_angle": 6e-3, "joint_torque": 1.2, "wrench_planar": 5.0,
+                             "wrench_out_of_plane": 12.0},
+    # observer (the firmware's, sliced): valve 2.29e-2 (29.95 s), joints 2.22 (W1, 27.98 s),
+    # planar 4.56 (X, 27.97 s), Z K M 11.7 (0.27 s). Not the measured case's agreement: the
+    # firmware's estimate is off by 22 % of |f_d| on average over 2..27 s (84 % at worst), the
+    # Python observer's by 8e-5, because the PIL joints deliver their commands only up to the
+    # joint modules' torque-loop and seal-compensation errors, which the momentum residual sees
+    # like a disturbance (max |r_unexplained| 2.7 N m against 1e-3; docs/firmware_pil.md).
+    "disturbance+observer": {"valve_angle": 4e-2, "joint_torque": 4.0, "wrench_planar": 8.0,
+                             "wrench_out_of_plane": 20.0},
 }
 
 
