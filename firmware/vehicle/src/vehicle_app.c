@@ -447,7 +447,8 @@ static void observer_reset(vehicle_app *app)
 }
 
 /* Open an evaluation at this period's configuration and joint rates, with the mean tau_r
- * commanded since the last capture over dt = their number of periods (the momentum balance of
+ * applied since the last capture (the allocated thrusts' wrench and the joint torques sent, at
+ * least one period of them) over dt = their number of periods (the momentum balance of
  * docs/observer.md over that interval); false when the kernel refuses the inputs. */
 static bool observer_capture(vehicle_app *app)
 {
