@@ -58,12 +58,19 @@ TOLERANCES = {
     # have turned (the arms carry it meanwhile, the tilting thrusters push out of the plane).
     "disturbance+measured": {"valve_angle": 6e-3, "joint_torque": 1.2, "wrench_planar": 5.0,
                              "wrench_out_of_plane": 12.0},
+    # vehicle-only: the whole compensation is thrust, so the t = 0 difference is the whole
+    # -f_d: planar 14.1 (X, t = 0), Z K M 11.4 (0.25 s), joints 0.666, valve 3.18e-3; after the
+    # first second 0.875 / 0 / 0.246 / 3.18e-3.
+    "disturbance+measured/vehicle-only": {"valve_angle": 6e-3, "joint_torque": 1.2,
+                                          "wrench_planar": 25.0, "wrench_out_of_plane": 20.0},
     # observer (the firmware's, sliced): valve 2.29e-2 (29.95 s), joints 2.22 (W1, 27.98 s),
     # planar 4.56 (X, 27.97 s), Z K M 11.7 (0.27 s). Not the measured case's agreement: the
     # firmware's estimate is off by 22 % of |f_d| on average over 2..27 s (84 % at worst), the
     # Python observer's by 8e-5, because the PIL joints deliver their commands only up to the
     # joint modules' torque-loop and seal-compensation errors, which the momentum residual sees
     # like a disturbance (max |r_unexplained| 2.7 N m against 1e-3; docs/firmware_pil.md).
+    # vehicle-only with the observer is beyond these (planar 42 N at 28.8 s: the wrong estimate
+    # is all thrust there): it fails, as it should (docs/firmware_pil.md).
     "disturbance+observer": {"valve_angle": 4e-2, "joint_torque": 4.0, "wrench_planar": 8.0,
                              "wrench_out_of_plane": 20.0},
 }
