@@ -467,6 +467,7 @@ def _kernel_context(k: Kernel, p: Precision) -> dict[str, object]:
         "checks": checks, "unused_inputs": [x for i, x in enumerate(k.inputs) if i not in used],
         "ignored": ignored_inputs(k),
         "sz_w": k.work_size, "chunk_size": k.spec.chunk_size or CHUNK_SIZE,
+        "sincos": any(line.startswith(f"{p.prefix}_sincos(") for c in chunks for line in c.lines),
     }
 
 

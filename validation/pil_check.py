@@ -51,11 +51,37 @@ TOLERANCES = {
     # slightly out of phase), no thrust
     "disturbance/non-cooperative": {"valve_angle": 6e-3, "joint_torque": 1.5,
                                     "wrench_planar": 1.4, "wrench_out_of_plane": 6.0},
+    # Compensation over the bus (--compensation), cooperative, 30 s, casadi plant.
+    # measured (DisturbanceWrench): valve 3.26e-3, joints 0.614 (C1, 0.11 s), planar 2.61 (N,
+    # t = 0), Z K M 7.05 (0.27 s); after the first second 3.26e-3 / 0.221 / 0.782 / 0: the
+    # Python loop applies the 20 N compensation at t = 0, the thrusters only once their servos
+    # have turned (the arms carry it meanwhile, the tilting thrusters push out of the plane).
+    "disturbance+measured": {"valve_angle": 6e-3, "joint_torque": 1.2, "wrench_planar": 5.0,
+                             "wrench_out_of_plane": 12.0},
+    # vehicle-only: the whole compensation is thrust, so the t = 0 difference is the whole
+    # -f_d: planar 14.1 (X, t = 0), Z K M 11.4 (0.25 s), joints 0.666, valve 3.18e-3; after the
+    # first second 0.875 / 0 / 0.246 / 3.18e-3.
+    "disturbance+measured/vehicle-only": {"valve_angle": 6e-3, "joint_torque": 1.2,
+                                          "wrench_planar": 25.0, "wrench_out_of_plane": 20.0},
+    # observer (the firmware's, sliced): valve 2.29e-2 (29.95 s), joints 2.22 (W1, 27.98 s),
+    # planar 4.56 (X, 27.97 s), Z K M 11.7 (0.27 s). Not the measured case's agreement: the
+    # firmware's estimate is off by 22 % of |f_d| on average over 2..27 s (84 % at worst), the
+    # Python observer's by 8e-5, because the PIL joints deliver their commands only up to the
+    # joint modules' torque-loop and seal-compensation errors, which the momentum residual sees
+    # like a disturbance (max |r_unexplained| 2.7 N m against 1e-3; docs/firmware_pil.md).
+    # vehicle-only with the observer is beyond these (planar 42 N at 28.8 s: the wrong estimate
+    # is all thrust there): it fails, as it should (docs/firmware_pil.md).
+    "disturbance+observer": {"valve_angle": 4e-2, "joint_torque": 4.0, "wrench_planar": 8.0,
+                             "wrench_out_of_plane": 20.0},
 }
 
 
-def tolerances(scenario: str, mode: str) -> dict[str, float]:
-    """The bounds of a run (``mode``: the PIL command's name, validation.pil.PIL_MODES)."""
+def tolerances(scenario: str, mode: str, compensation: str = "none") -> dict[str, float]:
+    """The bounds of a run (``mode``: the PIL command's name, validation.pil.PIL_MODES;
+    ``compensation``: validation.pil.COMPENSATIONS, disturbance scenario)."""
+    if compensation != "none":
+        key = f"{scenario}+{compensation}"
+        return dict(TOLERANCES.get(f"{key}/{mode}", TOLERANCES[key]))
     return dict(TOLERANCES.get(f"{scenario}/{mode}", TOLERANCES[scenario]))
 
 
@@ -99,7 +125,8 @@ def _worst(diff: np.ndarray, t: np.ndarray, labels: list[str]) -> tuple[float, s
 
 
 def compare(model: UVMSModel, pil: ClosedLoopResult, ref: ClosedLoopResult, scenario: str,
-            mode: str, fault_time: float | None = None) -> PilComparison:
+            mode: str, fault_time: float | None = None,
+            compensation: str = "none") -> PilComparison:
     """max |PIL - Python| per quantity against ``tolerances(scenario, mode)`` (the PIL run's
     scenario and mode); ``fault_time`` (PilRun.fault_time) fails the comparison."""
     if pil.t.shape != ref.t.shape:
@@ -115,7 +142,7 @@ def compare(model: UVMSModel, pil: ClosedLoopResult, ref: ClosedLoopResult, scen
             ("wrench_out_of_plane", pil.tau_r[:, oop], ref.tau_r[:, oop],
              [VEHICLE_AXES[i] for i in oop])):
         errors[key], where[key] = _worst(a - b, pil.t, labels)
-    return PilComparison(errors, where, tolerances(scenario, mode), fault_time)
+    return PilComparison(errors, where, tolerances(scenario, mode, compensation), fault_time)
 
 
 def output_dir(root: Path, scenario: str, mode: str) -> Path:
@@ -128,7 +155,8 @@ def write_firmware_csv(path: Path, run: PilRun) -> None:
     joints = ("W1", "W2", "W3", "C1", "C2", "C3")
     header = (["t", "state"] + [f"cmd_{j}" for j in joints] + [f"esc{i}" for i in range(4)]
               + [f"servo{i}" for i in range(4)] + [f"wrench_{a}" for a in VEHICLE_AXES]
-              + ["valve_telemetry"] + [f"module_state_{j}" for j in joints])
+              + ["valve_telemetry"] + [f"module_state_{j}" for j in joints]
+              + ["f_d_hat_X", "f_d_hat_Y"])
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
@@ -138,6 +166,7 @@ def write_firmware_csv(path: Path, run: PilRun) -> None:
                                           *fw.servo_pulse_us[k], *fw.wrench_telemetry[k],
                                           fw.valve_telemetry[k])]
             row += [str(int(s)) for s in fw.joint_state[k]]
+            row += [f"{x:.12g}" for x in fw.f_d_hat[k]]
             w.writerow(row)
 
 
@@ -160,7 +189,8 @@ def write_outputs(out_dir: Path, model: UVMSModel, run: PilRun, ref: ClosedLoopR
         "controller_rate_hz": model.params.controller.rate_hz,
         "cases": {name: summarize_case(model, run.result),
                   f"{name}-python": summarize_case(model, ref)},
-        "pil": {"mode": run.mode, "case": name, "plant": run.plant,
+        "pil": {"mode": run.mode, "compensation": run.compensation, "case": name,
+                "plant": run.plant,
                 "wrench_source": run.wrench_source, "duration": float(run.result.t[-1]),
                 "periods": int(run.result.t.size), "handshake_periods": run.handshake_periods,
                 "frames_exchanged": run.frames_exchanged, "frames_sha256": run.frames_sha256,

@@ -7338,3 +7338,69 @@ int uvms_disturbance_observer(const uvms_disturbance_observer_in *in, uvms_distu
     }
     return UVMS_OK;
 }
+
+int uvms_disturbance_observer_begin(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work)
+{
+    if (!in || !out || !work) return UVMS_ERR_NULL_ARGUMENT;
+    if (!uvms_disturbance_observer_inputs_finite(in)) {
+        uvms_disturbance_observer_clear(0, out);
+        return UVMS_ERR_NONFINITE_INPUT;
+    }
+    if (!uvms_disturbance_observer_inputs_valid(in)) {
+        uvms_disturbance_observer_clear(0, out);
+        return UVMS_ERR_INVALID_INPUT;
+    }
+    return UVMS_OK;
+}
+
+void uvms_disturbance_observer_step(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work, int step)
+{
+    /* a switch, not a table of function pointers: no static data (the functions are
+       reentrant, tests/test_codegen.py test_no_mutable_static_state) */
+    if (!in || !out || !work) return;
+    switch (step) {
+    case 0: uvms_disturbance_observer_eval_0(in, out, work->w); break;
+    case 1: uvms_disturbance_observer_eval_1(in, out, work->w); break;
+    case 2: uvms_disturbance_observer_eval_2(in, out, work->w); break;
+    case 3: uvms_disturbance_observer_eval_3(in, out, work->w); break;
+    case 4: uvms_disturbance_observer_eval_4(in, out, work->w); break;
+    case 5: uvms_disturbance_observer_eval_5(in, out, work->w); break;
+    case 6: uvms_disturbance_observer_eval_6(in, out, work->w); break;
+    case 7: uvms_disturbance_observer_eval_7(in, out, work->w); break;
+    case 8: uvms_disturbance_observer_eval_8(in, out, work->w); break;
+    case 9: uvms_disturbance_observer_eval_9(in, out, work->w); break;
+    case 10: uvms_disturbance_observer_eval_10(in, out, work->w); break;
+    case 11: uvms_disturbance_observer_eval_11(in, out, work->w); break;
+    case 12: uvms_disturbance_observer_eval_12(in, out, work->w); break;
+    case 13: uvms_disturbance_observer_eval_13(in, out, work->w); break;
+    case 14: uvms_disturbance_observer_eval_14(in, out, work->w); break;
+    case 15: uvms_disturbance_observer_eval_15(in, out, work->w); break;
+    case 16: uvms_disturbance_observer_eval_16(in, out, work->w); break;
+    case 17: uvms_disturbance_observer_eval_17(in, out, work->w); break;
+    case 18: uvms_disturbance_observer_eval_18(in, out, work->w); break;
+    case 19: uvms_disturbance_observer_eval_19(in, out, work->w); break;
+    case 20: uvms_disturbance_observer_eval_20(in, out, work->w); break;
+    case 21: uvms_disturbance_observer_eval_21(in, out, work->w); break;
+    case 22: uvms_disturbance_observer_eval_22(in, out, work->w); break;
+    case 23: uvms_disturbance_observer_eval_23(in, out, work->w); break;
+    case 24: uvms_disturbance_observer_eval_24(in, out, work->w); break;
+    case 25: uvms_disturbance_observer_eval_25(in, out, work->w); break;
+    case 26: uvms_disturbance_observer_eval_26(in, out, work->w); break;
+    default: break;
+    }
+}
+
+int uvms_disturbance_observer_finish(const uvms_disturbance_observer_in *in, uvms_disturbance_observer_out *out, uvms_disturbance_observer_work *work)
+{
+    if (!in || !out || !work) return UVMS_ERR_NULL_ARGUMENT;
+    /* NaN-safe: a NaN indicator fails the comparison. */
+    if (!(out->rho_G_v >= (double)UVMS_NEAR_SINGULAR_TOL && out->rho_J_b_xy_gram >= (double)UVMS_NEAR_SINGULAR_TOL)) {
+        uvms_disturbance_observer_clear(1, out);
+        return UVMS_ERR_NEAR_SINGULAR;
+    }
+    if (!uvms_disturbance_observer_outputs_finite(out)) {
+        uvms_disturbance_observer_clear(0, out);
+        return UVMS_ERR_NONFINITE_OUTPUT;
+    }
+    return UVMS_OK;
+}

@@ -6,6 +6,9 @@
 
 /* The board's thruster outputs are the allocation's (C99: a negative array size fails). */
 typedef char vehicle_thruster_count_matches[(VEHICLE_N_THRUSTERS == THRUSTER_ALLOC_N) ? 1 : -1];
+typedef char vehicle_observer_state_matches[
+    (sizeof(((uvmsf_disturbance_observer_in *)0)->observer_state) ==
+     VEHICLE_OBSERVER_STATE * sizeof(float)) ? 1 : -1];
 
 #define FAILSAFE_BITS                                                                     \
     (VEHICLE_FAULT_JOINT_TIMEOUT | VEHICLE_FAULT_JOINT_ERROR | VEHICLE_FAULT_JOINT_HASH | \
@@ -23,6 +26,12 @@ void vehicle_config_default(vehicle_config *cfg)
     cfg->enable_refresh_periods = 50u;
     cfg->valve_iterations = 1u;
     cfg->first_valve_iterations = 8u;
+    cfg->observer_bandwidth = UVMSF_DEFAULT_OBSERVER_BANDWIDTH;
+    cfg->observer_steps_per_period = 4u;
+    {
+        static const float friction[3] = UVMSF_DEFAULT_VALVE_FRICTION;
+        memcpy(cfg->valve_friction, friction, sizeof cfg->valve_friction);
+    }
 }
 
 static bool config_valid(const vehicle_config *c)
@@ -32,7 +41,12 @@ static bool config_valid(const vehicle_config *c)
            c->closure_tolerance > 0.0f && c->joint_timeout_periods > 0u &&
            c->nav_timeout_periods > 0u && c->fault_ramp_periods > 0u &&
            c->enable_refresh_periods > 0u && c->valve_iterations > 0u &&
-           c->first_valve_iterations > 0u;
+           c->first_valve_iterations > 0u && isfinite(c->observer_bandwidth) &&
+           c->observer_bandwidth > 0.0f && isfinite(c->valve_friction[0]) &&
+           c->valve_friction[0] >= 0.0f && isfinite(c->valve_friction[1]) &&
+           c->valve_friction[1] >= 0.0f && isfinite(c->valve_friction[2]) &&
+           c->valve_friction[2] > 0.0f && c->observer_steps_per_period > 0u &&
+           c->observer_steps_per_period <= UVMSF_DISTURBANCE_OBSERVER_N_STEPS;
 }
 
 bool vehicle_app_init(vehicle_app *app, const vehicle_config *cfg)
@@ -255,6 +269,8 @@ static void disturbance_of(const vehicle_app *app, float f_d[VEHICLE_N_BODY])
 {
     if (app->disturbance_source == VEHICLE_DISTURBANCE_MEASURED) {
         memcpy(f_d, app->f_d_measured, sizeof(float) * VEHICLE_N_BODY);
+    } else if (app->disturbance_source == VEHICLE_DISTURBANCE_OBSERVER) {
+        memcpy(f_d, app->f_d_hat, sizeof(float) * VEHICLE_N_BODY);
     } else {
         memset(f_d, 0, sizeof(float) * VEHICLE_N_BODY);
     }
@@ -420,6 +436,96 @@ static bool all_zero(const float *v, int n)
     return true;
 }
 
+/* Forget the observer: estimate 0, no evaluation open, and its next period only takes the
+ * joint rates (the kernel's "first call" state: docs/observer.md). */
+static void observer_reset(vehicle_app *app)
+{
+    app->obs_running = false;
+    app->obs_step = -1;
+    memset(app->f_d_hat, 0, sizeof app->f_d_hat);
+    memset(app->r_unexplained, 0, sizeof app->r_unexplained);
+}
+
+/* Open an evaluation at this period's configuration and joint rates, with the mean tau_r
+ * applied since the last capture (the allocated thrusts' wrench and the joint torques sent, at
+ * least one period of them) over dt = their number of periods (the momentum balance of
+ * docs/observer.md over that interval); false when the kernel refuses the inputs. */
+static bool observer_capture(vehicle_app *app)
+{
+    uvmsf_disturbance_observer_in *oi = &app->obs_in;
+    const float n = (float)app->obs_periods;
+    int i, status;
+    memcpy(oi->q_all, app->q_all, sizeof oi->q_all);
+    for (i = 0; i < UVMS_N_U; ++i) {
+        oi->q_u_dot[i] = app->joints[i].rate;
+    }
+    for (i = 0; i < UVMS_N_R; ++i) {
+        oi->tau_r[i] = app->obs_tau_sum[i] / n;
+    }
+    memcpy(oi->observer_state, app->obs_state, sizeof oi->observer_state);
+    oi->dt = n * app->cfg.dt;
+    oi->observer_bandwidth = app->cfg.observer_bandwidth;
+    memcpy(oi->valve_friction, app->cfg.valve_friction, sizeof oi->valve_friction);
+    memset(app->obs_tau_sum, 0, sizeof app->obs_tau_sum);
+    app->obs_periods = 0u;
+    status = uvmsf_disturbance_observer_begin(oi, &app->obs_out, &app->obs_work);
+    if (status != UVMS_OK) {
+        app->kernel_status = status;
+        return false;
+    }
+    app->obs_step = 0;
+    return true;
+}
+
+/* One observer period (source OBSERVER, ARMED/RUNNING/DONE); false when the kernel failed.
+ * The kernel is too long for one period next to the controller (firmware/README.md, "Cost"):
+ * an evaluation is opened at a period's configuration (observer_capture) and runs
+ * observer_steps_per_period of its steps per period; when its last step has run, its result
+ * is the estimate and the next period opens the next evaluation. So the estimate is the
+ * kernel's at the configuration of ceil(N_STEPS / steps) periods before, updated that often.
+ * The first period after a reset only records the joint rates (the estimate starts at 0). */
+static bool observe(vehicle_app *app)
+{
+    int i, last, status;
+    if (!app->obs_running) {
+        memset(app->obs_state, 0, sizeof app->obs_state);
+        for (i = 0; i < UVMS_N_U; ++i) {
+            app->obs_state[i] = app->joints[i].rate;
+        }
+        memset(app->obs_tau_sum, 0, sizeof app->obs_tau_sum);
+        app->obs_periods = 0u;
+        app->obs_step = -1;
+        memset(app->f_d_hat, 0, sizeof app->f_d_hat);
+        memset(app->r_unexplained, 0, sizeof app->r_unexplained);
+        app->obs_running = true;
+        return true;
+    }
+    if (app->obs_step < 0 && !observer_capture(app)) {
+        return false;
+    }
+    last = app->obs_step + (int)app->cfg.observer_steps_per_period;
+    if (last > UVMSF_DISTURBANCE_OBSERVER_N_STEPS) {
+        last = UVMSF_DISTURBANCE_OBSERVER_N_STEPS;
+    }
+    for (i = app->obs_step; i < last; ++i) {
+        uvmsf_disturbance_observer_step(&app->obs_in, &app->obs_out, &app->obs_work, i);
+    }
+    app->obs_step = last;
+    if (last < UVMSF_DISTURBANCE_OBSERVER_N_STEPS) {
+        return true;
+    }
+    app->obs_step = -1;
+    status = uvmsf_disturbance_observer_finish(&app->obs_in, &app->obs_out, &app->obs_work);
+    if (status != UVMS_OK) {
+        app->kernel_status = status;
+        return false;
+    }
+    memcpy(app->obs_state, app->obs_out.observer_state_next, sizeof app->obs_state);
+    memcpy(app->f_d_hat, app->obs_out.f_d_hat, sizeof app->f_d_hat);
+    memcpy(app->r_unexplained, app->obs_out.r_unexplained, sizeof app->r_unexplained);
+    return true;
+}
+
 /* RUNNING and DONE: one control step; false when a kernel failed. */
 static bool control(vehicle_app *app, vehicle_outputs *out, uint16_t *flags)
 {
@@ -535,6 +641,14 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
     }
     handle_command(app, &in->op, readiness, out, &flags);
 
+    if (active(app->state) && app->disturbance_source == VEHICLE_DISTURBANCE_OBSERVER) {
+        if (!observe(app)) {
+            observer_reset(app);
+            enter_fault(app, VEHICLE_FAULT_KERNEL);
+        }
+    } else {
+        observer_reset(app);
+    }
     if (app->state == VEHICLE_STATE_RUNNING || app->state == VEHICLE_STATE_DONE) {
         controlled = control(app, out, &flags);
         if (!controlled) {
@@ -581,6 +695,23 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
     for (i = 0; i < VEHICLE_N_JOINTS; ++i) {
         out->telemetry.tau_r[VEHICLE_N_BODY + i] = out->joints[i].torque_nm;
     }
+    /* What acted over this period as far as the vehicle knows, the observer's next input: the
+     * body wrench the allocated thrusts give (not the demanded one: while a servo turns, the
+     * allocation withholds thrust, and the demanded wrench would read as a disturbance) and
+     * the joint torques sent. */
+    if (app->obs_running) {
+        for (i = 0; i < VEHICLE_N_BODY; ++i) {
+            app->obs_tau_sum[i] += out->telemetry.thrust_wrench[i];
+        }
+        for (i = VEHICLE_N_BODY; i < UVMS_N_R; ++i) {
+            app->obs_tau_sum[i] += out->telemetry.tau_r[i];
+        }
+        ++app->obs_periods;
+    }
+    disturbance_of(app, out->telemetry.f_d);
+    memcpy(out->telemetry.f_d_hat, app->f_d_hat, sizeof out->telemetry.f_d_hat);
+    memcpy(out->telemetry.r_unexplained, app->r_unexplained,
+           sizeof out->telemetry.r_unexplained);
     out->telemetry.residual = isfinite(app->residual) ? app->residual : -1.0f;
     {
         float rate = (app->q_all[UVMS_IDX_VALVE] - q_v_before) / app->cfg.dt;

@@ -25,6 +25,7 @@
 #include "uvmsf_closure.h"
 #include "uvmsf_constraint_jacobian.h"
 #include "uvmsf_cooperative_controller.h"
+#include "uvmsf_disturbance_observer.h"
 #include "uvmsf_trajectory_step.h"
 
 #ifdef __cplusplus
