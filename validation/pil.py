@@ -138,6 +138,9 @@ class FirmwareLog:
     joint_state: np.ndarray  # (N, 6) the modules' states (joint_sil.h)
     f_d_hat: np.ndarray  # (N, 2) last VehicleDisturbance estimate X, Y (N)
     unexplained: np.ndarray  # (N,) its max |r_unexplained| (N m)
+    # The modules' side of the joint torques over [t_k, t_k+1) (validation/pil_observer_inputs.py):
+    sensed_torque: np.ndarray  # (N, 6) mean torque-sensor reading (JointFeedback.torque), N m
+    seal_torque: np.ndarray  # (N, 6) mean true seal torque (between sensor and link), N m
 
 
 @dataclass
@@ -189,6 +192,8 @@ class _Host:
         self.f_d_hat = np.zeros(2)  # last VehicleDisturbance estimate X, Y
         self.unexplained = 0.0  # its max |r_unexplained|
         self.source = -1
+        self.sensed = np.zeros(6)  # last joint_period: mean sensed torque per module
+        self.seal = np.zeros(6)  # and its mean true seal torque
 
     def _log(self, direction: bytes, frames: list[Frame]) -> None:
         for f in frames:
@@ -261,12 +266,14 @@ class _Host:
         return got
 
     def joint_period(self, q: np.ndarray, zeta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The six torque loops over the coming period; delivered torques and module states."""
+        """The six torque loops over the coming period; delivered torques and module states
+        (the sensed and seal torques of the period in ``sensed`` and ``seal``)."""
         rates = zeta[6:12]
         torque, states = np.zeros(6), np.zeros(6, int)
         for m, mod in enumerate(self.modules):
             r = mod.period(float(q[6 + m]), float(rates[m]))
             torque[m], states[m] = r.torque_nm, r.state
+            self.sensed[m], self.seal[m] = r.sensed_torque_nm, r.seal_torque_nm
             bus = WORKING_ARM if m < 3 else CLAMPING_ARM
             self.pending += [Frame(bus, ident, data) for ident, data in r.frames]
         return torque, states
@@ -315,7 +322,7 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
     out_res = np.zeros(n)
     fw = FirmwareLog(np.empty((n, 6)), np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 6)),
                      np.empty(n), np.empty(n, int), np.empty((n, 6), int), np.zeros((n, 2)),
-                     np.zeros(n))
+                     np.zeros(n), np.zeros((n, 6)), np.zeros((n, 6)))
     try:
         vehicle = VehicleQemu(image, codec)
     except fb.FirmwareError as exc:
@@ -366,6 +373,7 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
             zeta = host.velocities(q, qd)
             host.exchange(vehicle, q, zeta, (START, 0) if k == 0 else None)
             joint_torque, fw.joint_state[k] = host.joint_period(q, zeta)
+            fw.sensed_torque[k], fw.seal_torque[k] = host.sensed, host.seal
             wrench = (thrusters.wrench_of_pulses(host.esc, host.servo)
                       if wrench_source == "pulses"
                       else host.wrench_telemetry.copy())

@@ -1,0 +1,111 @@
+"""Which joint torques the disturbance observer would need in the PIL loop.
+
+The Python observer (modeling/observer.py, every period, as validation.closed_loop runs it) is
+evaluated offline on the plant trajectory of a PIL run (the true q_all and q_u_dot at t_k, the
+thrusters' wrench that acted over [t_k-1, t_k)) with each candidate for the joint torques over
+that period:
+
+- ``delivered``: what the joint modules delivered to the links (the plant's joint torques);
+- ``commanded``: the JointTorqueCmd values (the firmware's observer input);
+- ``sensed``: the modules' torque-sensor reading (the JointFeedback ``torque`` signal before
+  its 2.5 mN m quantisation).
+
+The joint model puts the sensor before the seal (delivered = sensed - true seal, the sensor's
+own damping term aside: firmware/joint/src/joint_sil.c), so the estimate with ``sensed`` carries
+the whole seal torque and the one with ``commanded`` the modules' seal-compensation and
+torque-loop errors. The estimate error is |f_hat_xy - f_d_xy| / |f_d_xy| (issue 12: within 10 %).
+
+    .venv/bin/python -m validation.pil_observer_inputs [--duration S] [--mode MODE]
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+import numpy as np
+
+from modeling.model import UVMSModel, nominal_friction
+from modeling.observer import initial_state
+
+from .closed_loop import ClosedLoop
+from .pil import PIL_MODES, PilRun, run_pil, stderr_progress
+
+INPUTS = ("delivered", "commanded", "sensed")
+SETTLED = 2.0  # s: issue 12's "within 10 % in under 2 s"; errors are taken from here on
+
+
+@dataclass
+class InputError:
+    name: str
+    mean: float  # mean relative error of the X, Y estimate over t >= SETTLED
+    max: float  # its maximum there
+    rms_torque_error: float  # rms over joints and periods of (input - delivered), N m
+
+
+def joint_inputs(run: PilRun) -> dict[str, np.ndarray]:
+    """The candidate joint torques (N, 6) over [t_k, t_k+1) of a PIL run."""
+    fw = run.firmware
+    return {"delivered": run.result.tau_r[:, 6:], "commanded": fw.torque_cmd,
+            "sensed": fw.sensed_torque}
+
+
+def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun,
+                      joints: np.ndarray) -> np.ndarray:
+    """f_hat (N, 6) of the Python observer on the run's trajectory with ``joints``."""
+    r = run.result
+    obs = loop.observer
+    p = model.params
+    bw = float(p.observer.bandwidth)
+    friction = nominal_friction(p)
+    dt = 1.0 / p.controller.rate_hz
+    state = initial_state(model, r.q_u_dot[0])
+    ns = state.size
+    est = np.zeros((r.t.size, 6))
+    for k in range(1, r.t.size):
+        tau = np.concatenate([r.tau_r[k - 1, :6], joints[k - 1]])
+        y = np.asarray(obs(r.q_all[k], r.q_u_dot[k], tau, state, dt, bw, friction)).ravel()
+        state, est[k] = y[:ns], y[ns:ns + 6]
+    return est
+
+
+def relative_error(run: PilRun, f_hat: np.ndarray) -> np.ndarray:
+    f_d = np.asarray(run.result.case.disturbance, float)[:2]
+    return np.linalg.norm(f_hat[:, :2] - f_d, axis=1) / np.linalg.norm(f_d)
+
+
+def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
+                 settled_after: float = SETTLED) -> list[InputError]:
+    """The estimate error with each of INPUTS, over t >= ``settled_after``."""
+    settled = run.result.t >= settled_after
+    delivered = run.result.tau_r[:, 6:]
+    out = []
+    for name, joints in joint_inputs(run).items():
+        e = relative_error(run, observer_estimate(model, loop, run, joints))[settled]
+        rms = float(np.sqrt(np.mean((joints - delivered) ** 2)))
+        out.append(InputError(name, float(e.mean()), float(e.max()), rms))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    from modeling import build_model, load_params
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=5.0)
+    ap.add_argument("--mode", choices=sorted(PIL_MODES), default="cooperative")
+    args = ap.parse_args(argv)
+    model = build_model(load_params())
+    loop = ClosedLoop(model)
+    run = run_pil(model, loop, "disturbance", args.mode, args.duration,
+                  compensation="observer", progress=stderr_progress("pil"))
+    fw_err = relative_error(run, run.result.f_d_hat)[run.result.t >= SETTLED]
+    print(f"disturbance {args.mode} observer, {args.duration:g} s; errors over t >= {SETTLED} s")
+    print(f"  firmware estimate (telemetry): mean {fw_err.mean():.4f} max {fw_err.max():.4f}")
+    for e in input_errors(model, loop, run):
+        print(f"  Python observer on {e.name:9s}: mean {e.mean:.4f} max {e.max:.4f} "
+              f"(input - delivered rms {e.rms_torque_error:.3f} N m)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
