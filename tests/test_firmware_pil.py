@@ -119,6 +119,27 @@ def test_disturbance_compensation_over_the_bus(built, model, loop):
         pil.pil_case(model, "valve-turn", "cooperative", dur, "measured")
 
 
+def test_the_observer_needs_the_delivered_joint_torques(built, model, loop):
+    """Why the firmware's observer estimate is off in the PIL loop (docs/firmware_pil.md,
+    "Observer inputs"): the modules' torque sensor sits before the seal (delivered = sensed -
+    seal, up to the sensor's damping term), and the Python observer on the PIL trajectory is
+    exact with the delivered joint torques, off by the seal with the sensed ones (the
+    JointFeedback torque) and by the seal-compensation error with the commanded ones."""
+    from validation.pil_observer_inputs import input_errors
+
+    # 3 s: the errors are taken after issue 12's 2 s (measured: delivered 2.8e-4 max, commanded
+    # 0.31 mean, sensed 0.61 mean; max |delivered - (sensed - seal)| 5.8e-4 N m, seal rms 0.72)
+    run = pil.run_pil(model, loop, "disturbance", "cooperative", 3.0, compensation="observer")
+    fw = run.firmware
+    delivered = run.result.tau_r[:, 6:]
+    assert np.max(np.abs(delivered - (fw.sensed_torque - fw.seal_torque))) < 2e-3
+    assert np.sqrt(np.mean(fw.seal_torque[:, :5] ** 2)) > 0.3  # the seal is not small
+    err = {e.name: e for e in input_errors(model, loop, run)}
+    assert err["delivered"].max < 1e-3, err
+    assert err["commanded"].mean > 0.1 and err["sensed"].mean > 0.3, err
+    assert err["sensed"].mean > err["commanded"].mean, err
+
+
 def test_two_runs_are_identical(built, model, loop, tmp_path):
     ref = loop.run(pil.pil_case(model, "valve-turn", "cooperative", 0.3))
     outs = []
