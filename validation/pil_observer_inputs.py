@@ -16,6 +16,7 @@ the whole seal torque and the one with ``commanded`` the modules' seal-compensat
 torque-loop errors. The estimate error is |f_hat_xy - f_d_xy| / |f_d_xy| (issue 12: within 10 %).
 
     .venv/bin/python -m validation.pil_observer_inputs [--duration S] [--mode MODE]
+                                                      [--bandwidths BW ...]
 """
 
 from __future__ import annotations
@@ -50,13 +51,14 @@ def joint_inputs(run: PilRun) -> dict[str, np.ndarray]:
             "sensed": fw.sensed_torque}
 
 
-def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun,
-                      joints: np.ndarray) -> np.ndarray:
-    """f_hat (N, 6) of the Python observer on the run's trajectory with ``joints``."""
+def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: np.ndarray,
+                      bandwidth: float | None = None) -> np.ndarray:
+    """f_hat (N, 6) of the Python observer on the run's trajectory with ``joints``
+    (``bandwidth`` 1/s, default the parameter file's)."""
     r = run.result
     obs = loop.observer
     p = model.params
-    bw = float(p.observer.bandwidth)
+    bw = float(p.observer.bandwidth if bandwidth is None else bandwidth)
     friction = nominal_friction(p)
     dt = 1.0 / p.controller.rate_hz
     state = initial_state(model, r.q_u_dot[0])
@@ -75,13 +77,16 @@ def relative_error(run: PilRun, f_hat: np.ndarray) -> np.ndarray:
 
 
 def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
-                 settled_after: float = SETTLED) -> list[InputError]:
-    """The estimate error with each of INPUTS, over t >= ``settled_after``."""
+                 settled_after: float = SETTLED, bandwidth: float | None = None,
+                 inputs: tuple[str, ...] = INPUTS) -> list[InputError]:
+    """The estimate error with each of ``inputs``, over t >= ``settled_after``."""
     settled = run.result.t >= settled_after
     delivered = run.result.tau_r[:, 6:]
     out = []
     for name, joints in joint_inputs(run).items():
-        e = relative_error(run, observer_estimate(model, loop, run, joints))[settled]
+        if name not in inputs:
+            continue
+        e = relative_error(run, observer_estimate(model, loop, run, joints, bandwidth))[settled]
         rms = float(np.sqrt(np.mean((joints - delivered) ** 2)))
         out.append(InputError(name, float(e.mean()), float(e.max()), rms))
     return out
@@ -93,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--mode", choices=sorted(PIL_MODES), default="cooperative")
+    ap.add_argument("--bandwidths", type=float, nargs="*", default=[],
+                    help="also the commanded input at these observer bandwidths (1/s)")
     args = ap.parse_args(argv)
     model = build_model(load_params())
     loop = ClosedLoop(model)
@@ -104,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     for e in input_errors(model, loop, run):
         print(f"  Python observer on {e.name:9s}: mean {e.mean:.4f} max {e.max:.4f} "
               f"(input - delivered rms {e.rms_torque_error:.3f} N m)")
+    for bw in args.bandwidths:
+        e = input_errors(model, loop, run, bandwidth=bw, inputs=("commanded",))[0]
+        print(f"  Python observer on commanded at {bw:g} 1/s: mean {e.mean:.4f} max {e.max:.4f}")
     return 0
 
 
