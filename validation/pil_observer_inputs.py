@@ -16,7 +16,7 @@ the whole seal torque and the one with ``commanded`` the modules' seal-compensat
 torque-loop errors. The estimate error is |f_hat_xy - f_d_xy| / |f_d_xy| (issue 12: within 10 %).
 
     .venv/bin/python -m validation.pil_observer_inputs [--duration S] [--mode MODE]
-                                                      [--bandwidths BW ...]
+                                                      [--bandwidths BW ...] [--until S]
 """
 
 from __future__ import annotations
@@ -78,9 +78,10 @@ def relative_error(run: PilRun, f_hat: np.ndarray) -> np.ndarray:
 
 def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
                  settled_after: float = SETTLED, bandwidth: float | None = None,
-                 inputs: tuple[str, ...] = INPUTS) -> list[InputError]:
-    """The estimate error with each of ``inputs``, over t >= ``settled_after``."""
-    settled = run.result.t >= settled_after
+                 inputs: tuple[str, ...] = INPUTS,
+                 until: float = float("inf")) -> list[InputError]:
+    """The estimate error with each of ``inputs``, over ``settled_after`` <= t < ``until``."""
+    settled = (run.result.t >= settled_after) & (run.result.t < until)
     delivered = run.result.tau_r[:, 6:]
     out = []
     for name, joints in joint_inputs(run).items():
@@ -100,19 +101,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mode", choices=sorted(PIL_MODES), default="cooperative")
     ap.add_argument("--bandwidths", type=float, nargs="*", default=[],
                     help="also the commanded input at these observer bandwidths (1/s)")
+    ap.add_argument("--until", type=float, default=float("inf"),
+                    help="errors over 2 s <= t < UNTIL (default: the whole run)")
     args = ap.parse_args(argv)
     model = build_model(load_params())
     loop = ClosedLoop(model)
     run = run_pil(model, loop, "disturbance", args.mode, args.duration,
                   compensation="observer", progress=stderr_progress("pil"))
-    fw_err = relative_error(run, run.result.f_d_hat)[run.result.t >= SETTLED]
-    print(f"disturbance {args.mode} observer, {args.duration:g} s; errors over t >= {SETTLED} s")
+    t = run.result.t
+    fw_err = relative_error(run, run.result.f_d_hat)[(t >= SETTLED) & (t < args.until)]
+    print(f"disturbance {args.mode} observer, {args.duration:g} s; errors over {SETTLED} s <= t "
+          f"< {args.until:g} s")
     print(f"  firmware estimate (telemetry): mean {fw_err.mean():.4f} max {fw_err.max():.4f}")
-    for e in input_errors(model, loop, run):
+    for e in input_errors(model, loop, run, until=args.until):
         print(f"  Python observer on {e.name:9s}: mean {e.mean:.4f} max {e.max:.4f} "
               f"(input - delivered rms {e.rms_torque_error:.3f} N m)")
     for bw in args.bandwidths:
-        e = input_errors(model, loop, run, bandwidth=bw, inputs=("commanded",))[0]
+        e = input_errors(model, loop, run, bandwidth=bw, inputs=("commanded",),
+                         until=args.until)[0]
         print(f"  Python observer on commanded at {bw:g} 1/s: mean {e.mean:.4f} max {e.max:.4f}")
     return 0
 
