@@ -52,9 +52,12 @@ def joint_inputs(run: PilRun) -> dict[str, np.ndarray]:
 
 
 def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: np.ndarray,
-                      bandwidth: float | None = None) -> np.ndarray:
+                      bandwidth: float | None = None, every: int = 1) -> np.ndarray:
     """f_hat (N, 6) of the Python observer on the run's trajectory with ``joints``
-    (``bandwidth`` 1/s, default the parameter file's)."""
+    (``bandwidth`` 1/s, default the parameter file's). ``every`` > 1 is the firmware's sliced
+    schedule (firmware/README.md): one evaluation every ``every`` periods with the mean efforts
+    since the last one over dt = that many periods, its estimate used from ``every`` - 1
+    periods later."""
     r = run.result
     obs = loop.observer
     p = model.params
@@ -63,11 +66,18 @@ def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: n
     dt = 1.0 / p.controller.rate_hz
     state = initial_state(model, r.q_u_dot[0])
     ns = state.size
+    efforts = np.concatenate([r.tau_r[:, :6], joints], axis=1)
     est = np.zeros((r.t.size, 6))
+    f_hat, pending, ready, last = np.zeros(6), np.zeros(6), 0, 0
     for k in range(1, r.t.size):
-        tau = np.concatenate([r.tau_r[k - 1, :6], joints[k - 1]])
-        y = np.asarray(obs(r.q_all[k], r.q_u_dot[k], tau, state, dt, bw, friction)).ravel()
-        state, est[k] = y[:ns], y[ns:ns + 6]
+        if k % every == 0:
+            tau = efforts[last:k].mean(axis=0)
+            y = np.asarray(obs(r.q_all[k], r.q_u_dot[k], tau, state, (k - last) * dt, bw,
+                               friction)).ravel()
+            state, pending, ready, last = y[:ns], y[ns:ns + 6], k + every - 1, k
+        if k >= ready:
+            f_hat = pending
+        est[k] = f_hat
     return est
 
 
@@ -78,8 +88,8 @@ def relative_error(run: PilRun, f_hat: np.ndarray) -> np.ndarray:
 
 def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
                  settled_after: float = SETTLED, bandwidth: float | None = None,
-                 inputs: tuple[str, ...] = INPUTS,
-                 until: float = float("inf")) -> list[InputError]:
+                 inputs: tuple[str, ...] = INPUTS, until: float = float("inf"),
+                 every: int = 1) -> list[InputError]:
     """The estimate error with each of ``inputs``, over ``settled_after`` <= t < ``until``."""
     settled = (run.result.t >= settled_after) & (run.result.t < until)
     delivered = run.result.tau_r[:, 6:]
@@ -87,7 +97,8 @@ def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
     for name, joints in joint_inputs(run).items():
         if name not in inputs:
             continue
-        e = relative_error(run, observer_estimate(model, loop, run, joints, bandwidth))[settled]
+        est = observer_estimate(model, loop, run, joints, bandwidth, every)
+        e = relative_error(run, est)[settled]
         rms = float(np.sqrt(np.mean((joints - delivered) ** 2)))
         out.append(InputError(name, float(e.mean()), float(e.max()), rms))
     return out
@@ -116,6 +127,10 @@ def main(argv: list[str] | None = None) -> int:
     for e in input_errors(model, loop, run, until=args.until):
         print(f"  Python observer on {e.name:9s}: mean {e.mean:.4f} max {e.max:.4f} "
               f"(input - delivered rms {e.rms_torque_error:.3f} N m)")
+    for e in input_errors(model, loop, run, until=args.until, inputs=("delivered", "commanded"),
+                          every=7):
+        print(f"  ... sliced as the firmware (every 7 periods) on {e.name:9s}: mean {e.mean:.4f} "
+              f"max {e.max:.4f}")
     for bw in args.bandwidths:
         e = input_errors(model, loop, run, bandwidth=bw, inputs=("commanded",),
                          until=args.until)[0]
