@@ -141,6 +141,7 @@ class FirmwareLog:
     # The modules' side of the joint torques over [t_k, t_k+1) (validation/pil_observer_inputs.py):
     sensed_torque: np.ndarray  # (N, 6) mean torque-sensor reading (JointFeedback.torque), N m
     seal_torque: np.ndarray  # (N, 6) mean true seal torque (between sensor and link), N m
+    feedback_rate: np.ndarray  # (N, 6) the modules' JointFeedback rate of the period, rad/s
 
 
 @dataclass
@@ -194,6 +195,7 @@ class _Host:
         self.source = -1
         self.sensed = np.zeros(6)  # last joint_period: mean sensed torque per module
         self.seal = np.zeros(6)  # and its mean true seal torque
+        self.rate = np.zeros(6)  # and its JointFeedback rate
 
     def _log(self, direction: bytes, frames: list[Frame]) -> None:
         for f in frames:
@@ -274,6 +276,7 @@ class _Host:
             r = mod.period(float(q[6 + m]), float(rates[m]))
             torque[m], states[m] = r.torque_nm, r.state
             self.sensed[m], self.seal[m] = r.sensed_torque_nm, r.seal_torque_nm
+            self.rate[m] = r.feedback_rate_rad_s
             bus = WORKING_ARM if m < 3 else CLAMPING_ARM
             self.pending += [Frame(bus, ident, data) for ident, data in r.frames]
         return torque, states
@@ -322,7 +325,7 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
     out_res = np.zeros(n)
     fw = FirmwareLog(np.empty((n, 6)), np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 6)),
                      np.empty(n), np.empty(n, int), np.empty((n, 6), int), np.zeros((n, 2)),
-                     np.zeros(n), np.zeros((n, 6)), np.zeros((n, 6)))
+                     np.zeros(n), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)))
     try:
         vehicle = VehicleQemu(image, codec)
     except fb.FirmwareError as exc:
@@ -374,6 +377,7 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
             host.exchange(vehicle, q, zeta, (START, 0) if k == 0 else None)
             joint_torque, fw.joint_state[k] = host.joint_period(q, zeta)
             fw.sensed_torque[k], fw.seal_torque[k] = host.sensed, host.seal
+            fw.feedback_rate[k] = host.rate
             wrench = (thrusters.wrench_of_pulses(host.esc, host.servo)
                       if wrench_source == "pulses"
                       else host.wrench_telemetry.copy())

@@ -51,20 +51,29 @@ def joint_inputs(run: PilRun) -> dict[str, np.ndarray]:
             "sensed": fw.sensed_torque}
 
 
+def image_rates(model: UVMSModel, run: PilRun) -> np.ndarray:
+    """q_u_dot (N, n_w) as the image has it at t_k: the JointFeedback rates the modules sent
+    in period k - 1 (the independent joints are the first n_w modules, as in the firmware)."""
+    fb = run.firmware.feedback_rate[:, :model.layout.n_w]
+    return np.vstack([fb[:1], fb[:-1]])
+
+
 def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: np.ndarray,
-                      bandwidth: float | None = None, every: int = 1) -> np.ndarray:
+                      bandwidth: float | None = None, every: int = 1,
+                      rates: np.ndarray | None = None) -> np.ndarray:
     """f_hat (N, 6) of the Python observer on the run's trajectory with ``joints``
     (``bandwidth`` 1/s, default the parameter file's). ``every`` > 1 is the firmware's sliced
     schedule (firmware/README.md): one evaluation every ``every`` periods with the mean efforts
     since the last one over dt = that many periods, its estimate used from ``every`` - 1
-    periods later."""
+    periods later. ``rates``: q_u_dot (N, n_w) instead of the plant's (``image_rates``)."""
     r = run.result
+    qd = r.q_u_dot if rates is None else rates
     obs = loop.observer
     p = model.params
     bw = float(p.observer.bandwidth if bandwidth is None else bandwidth)
     friction = nominal_friction(p)
     dt = 1.0 / p.controller.rate_hz
-    state = initial_state(model, r.q_u_dot[0])
+    state = initial_state(model, qd[0])
     ns = state.size
     efforts = np.concatenate([r.tau_r[:, :6], joints], axis=1)
     est = np.zeros((r.t.size, 6))
@@ -72,7 +81,7 @@ def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: n
     for k in range(1, r.t.size):
         if k % every == 0:
             tau = efforts[last:k].mean(axis=0)
-            y = np.asarray(obs(r.q_all[k], r.q_u_dot[k], tau, state, (k - last) * dt, bw,
+            y = np.asarray(obs(r.q_all[k], qd[k], tau, state, (k - last) * dt, bw,
                                friction)).ravel()
             state, pending, ready, last = y[:ns], y[ns:ns + 6], k + every - 1, k
         if k >= ready:
@@ -89,7 +98,7 @@ def relative_error(run: PilRun, f_hat: np.ndarray) -> np.ndarray:
 def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
                  settled_after: float = SETTLED, bandwidth: float | None = None,
                  inputs: tuple[str, ...] = INPUTS, until: float = float("inf"),
-                 every: int = 1) -> list[InputError]:
+                 every: int = 1, rates: np.ndarray | None = None) -> list[InputError]:
     """The estimate error with each of ``inputs``, over ``settled_after`` <= t < ``until``."""
     settled = (run.result.t >= settled_after) & (run.result.t < until)
     delivered = run.result.tau_r[:, 6:]
@@ -97,7 +106,7 @@ def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
     for name, joints in joint_inputs(run).items():
         if name not in inputs:
             continue
-        est = observer_estimate(model, loop, run, joints, bandwidth, every)
+        est = observer_estimate(model, loop, run, joints, bandwidth, every, rates)
         e = relative_error(run, est)[settled]
         rms = float(np.sqrt(np.mean((joints - delivered) ** 2)))
         out.append(InputError(name, float(e.mean()), float(e.max()), rms))
@@ -127,14 +136,15 @@ def main(argv: list[str] | None = None) -> int:
     for e in input_errors(model, loop, run, until=args.until):
         print(f"  Python observer on {e.name:9s}: mean {e.mean:.4f} max {e.max:.4f} "
               f"(input - delivered rms {e.rms_torque_error:.3f} N m)")
-    for e in input_errors(model, loop, run, until=args.until, inputs=("delivered", "commanded"),
-                          every=7):
-        print(f"  ... sliced as the firmware (every 7 periods) on {e.name:9s}: mean {e.mean:.4f} "
-              f"max {e.max:.4f}")
-    for bw in args.bandwidths:
-        e = input_errors(model, loop, run, bandwidth=bw, inputs=("commanded",),
-                         until=args.until)[0]
-        print(f"  Python observer on commanded at {bw:g} 1/s: mean {e.mean:.4f} max {e.max:.4f}")
+    fb = image_rates(model, run)
+    rms = float(np.sqrt(np.mean((fb - run.result.q_u_dot) ** 2)))
+    print(f"  JointFeedback rates - plant rates: rms {rms:.2e} rad/s")
+    for bw in [None, *args.bandwidths]:
+        for rates, what in ((None, "plant rates"), (fb, "JointFeedback rates")):
+            for e in input_errors(model, loop, run, bandwidth=bw, until=args.until, every=7,
+                                  inputs=("delivered", "commanded"), rates=rates):
+                print(f"  sliced, {bw or model.params.observer.bandwidth:g} 1/s, {what:19s}, "
+                      f"{e.name:9s}: mean {e.mean:.4f} max {e.max:.4f}")
     return 0
 
 
