@@ -124,8 +124,9 @@ def test_the_observer_needs_the_delivered_joint_torques(built, model, loop):
     "Observer inputs"): the modules' torque sensor sits before the seal (delivered = sensed -
     seal, up to the sensor's damping term), and the Python observer on the PIL trajectory is
     exact with the delivered joint torques, off by the seal with the sensed ones (the
-    JointFeedback torque) and by the seal-compensation error with the commanded ones."""
-    from validation.pil_observer_inputs import input_errors
+    JointFeedback torque) and by the seal-compensation error with the commanded ones; and the
+    JointFeedback joint rates are too noisy for the observer's 100 1/s bandwidth."""
+    from validation.pil_observer_inputs import image_rates, input_errors
 
     # 3 s: the errors are taken after issue 12's 2 s (measured: delivered 2.8e-4 max, commanded
     # 0.31 mean, sensed 0.61 mean; max |delivered - (sensed - seal)| 5.8e-4 N m, seal rms 0.72)
@@ -138,6 +139,15 @@ def test_the_observer_needs_the_delivered_joint_torques(built, model, loop):
     assert err["delivered"].max < 1e-3, err
     assert err["commanded"].mean > 0.1 and err["sensed"].mean > 0.3, err
     assert err["sensed"].mean > err["commanded"].mean, err
+    # The joint rates: the modules' JointFeedback rates are off the plant's by rms 2.6e-3 rad/s
+    # (measured), six times docs/observer.md's 4e-4 limit for 100 1/s: with them even the
+    # delivered torques give 34 % (sliced as the firmware); at 3 1/s 1.4 %.
+    fb = image_rates(model, run)
+    assert np.sqrt(np.mean((fb - run.result.q_u_dot) ** 2)) > 1e-3
+    noisy = input_errors(model, loop, run, inputs=("delivered",), every=7, rates=fb)[0]
+    slow = input_errors(model, loop, run, inputs=("delivered",), every=7, rates=fb,
+                        bandwidth=3.0)[0]
+    assert noisy.mean > 0.1 and slow.mean < 0.05, (noisy, slow)
 
 
 def test_two_runs_are_identical(built, model, loop, tmp_path):
