@@ -47,6 +47,24 @@ class Body:
     cob: np.ndarray
 
 
+@dataclass(frozen=True)
+class BodySymbols:
+    """Symbols that replace one body's constants in the parametric model
+    (modeling/parametric.py): the dynamic parameters become runtime inputs."""
+
+    inertia: SX  # 6x6 M_RB + M_A in the body frame
+    weight: SX  # (m - rho V) g: net weight (N)
+    moment: SX  # (m c - rho V c_B) g: first moment of the net weight (N m)
+    drag: SX | None  # rho C_d r of a link's Morison drag (None for the vehicle)
+
+
+@dataclass(frozen=True)
+class DynamicSymbols:
+    bodies: list[BodySymbols]  # vehicle, working arm links, clamping arm links
+    linear_damping: SX  # (6) vehicle
+    quadratic_damping: SX  # (6) vehicle
+
+
 @dataclass
 class DynamicsSX:
     q_r: SX
@@ -68,7 +86,7 @@ class DynamicsSX:
     # Per body: 6x6 inertia M_RB + M_A and the body-frame bias wrench (M_b a_bias + gyroscopic
     # - restoring - link drag), so that bias_total = sum J_b^T w_b + [vehicle damping; 0].
     # The constrained dynamics projects them with the reduced Jacobians J_b F directly.
-    body_inertias: list[np.ndarray]
+    body_inertias: list[np.ndarray]  # SX in the parametric build
     body_wrenches: list[SX]
     vehicle_damping: SX
 
@@ -118,7 +136,12 @@ def _bodies(params: UVMSParams, lay: Layout, q_r: SX, opts: ModelOptions) -> lis
     return bodies
 
 
-def build_dynamics(params: UVMSParams, opts: ModelOptions = ModelOptions()) -> DynamicsSX:
+def build_dynamics(params: UVMSParams, opts: ModelOptions = ModelOptions(),
+                   symbols: DynamicSymbols | None = None) -> DynamicsSX:
+    """The dynamics with the parameter file's constants, or, with ``symbols``, with the
+    inertias, net weights, link drag and hull damping of the constrained dynamics
+    (body_inertias, body_wrenches, vehicle_damping) as symbols; the split terms (M_rb, C_a,
+    g_gravity, ...) keep the file's numbers either way."""
     lay = Layout(params.n_w, params.n_c)
     q_r = SX.sym("q_r", lay.n_r)
     zeta = SX.sym("zeta", lay.n_r)
@@ -138,7 +161,7 @@ def build_dynamics(params: UVMSParams, opts: ModelOptions = ModelOptions()) -> D
     M_total = SX.zeros(lay.n_r, lay.n_r)
     inertias: list[np.ndarray] = []
     wrenches: list[SX] = []
-    for b in bodies:
+    for i_body, b in enumerate(bodies):
         V = b.J @ zeta
         # Body-frame acceleration at zeta_dot = 0: J depends on the joint angles only.
         a_bias = ca.jtimes(V, q_joints, qd_joints)
@@ -148,7 +171,14 @@ def build_dynamics(params: UVMSParams, opts: ModelOptions = ModelOptions()) -> D
         f_w = (b.mass - (rho * b.volume if opts.buoyancy else 0.0)) * grav * (b.R_O.T @ down)
         m_w = ca.cross(ca.DM(b.mass * b.com - (rho * b.volume * b.cob if opts.buoyancy
                                                else 0.0)) * grav, b.R_O.T @ down)
-        inertias.append(np.array(M_b))
+        if symbols is None:
+            inertias.append(np.array(M_b))
+        else:
+            s = symbols.bodies[i_body]
+            M_b = s.inertia
+            f_w = s.weight * (b.R_O.T @ down)
+            m_w = ca.cross(s.moment, b.R_O.T @ down)
+            inertias.append(M_b)
         wrenches.append(M_b @ a_bias + sp.gyroscopic_wrench(V, M_b @ V) - ca.vertcat(f_w, m_w))
         M_rb += Jt @ ca.DM(b.M_rb) @ b.J
         C_rb += Jt @ (ca.DM(b.M_rb) @ a_bias + sp.gyroscopic_wrench(V, ca.DM(b.M_rb) @ V))
@@ -165,14 +195,20 @@ def build_dynamics(params: UVMSParams, opts: ModelOptions = ModelOptions()) -> D
     vehicle_damping = SX.zeros(6)
     if opts.damping:
         ve = params.vehicle
-        vehicle_damping = hd.vehicle_damping_force(zeta[0:6], ve.linear_damping,
-                                                   ve.quadratic_damping)
+        vehicle_damping = hd.vehicle_damping_force(
+            zeta[0:6], ve.linear_damping if symbols is None else symbols.linear_damping,
+            ve.quadratic_damping if symbols is None else symbols.quadratic_damping)
         D += ca.vertcat(vehicle_damping, SX.zeros(lay.n_r - 6))
         joints = [*params.working.joints, *params.clamping.joints]
         for i, (b, jp) in enumerate(zip(bodies[1:], joints, strict=True)):
             w = hd.cylinder_drag_wrench(b.J @ zeta, jp.link_length, jp.link_radius,
                                         jp.link_direction, rho, jp.link_drag_coefficient)
             D -= b.J.T @ w
+            if symbols is not None:
+                k_drag = symbols.bodies[i + 1].drag
+                assert k_drag is not None
+                w = hd.cylinder_drag_wrench_k(b.J @ zeta, jp.link_length, jp.link_direction,
+                                              k_drag)
             wrenches[i + 1] = wrenches[i + 1] - w
     bias_total = ca.vertcat(vehicle_damping, SX.zeros(lay.n_r - 6))
     for b, w in zip(bodies, wrenches, strict=True):

@@ -49,11 +49,17 @@ def cylinder_drag_wrench(V: SX, length: float, radius: float, direction: np.ndar
     Force per unit length: -1/2 rho C_d (2 r) |u_n| u_n on the normal velocity u_n; returns the
     resulting wrench about the frame origin (Gauss-Legendre along the axis).
     """
+    return cylinder_drag_wrench_k(V, length, direction, 0.5 * rho * cd * 2.0 * radius)
+
+
+def cylinder_drag_wrench_k(V: SX, length: float, direction: np.ndarray, k: float | SX) -> SX:
+    """cylinder_drag_wrench with its coefficient k = rho C_d r (force per unit length per
+    squared normal speed) given directly: a number, or a symbol when the drag is a runtime
+    input of the parametric model (modeling/parametric.py)."""
     d = ca.DM(np.asarray(direction, dtype=float))
     v, w = V[0:3], V[3:6]
     nodes, weights = np.polynomial.legendre.leggauss(GAUSS_POINTS)
     wrench = SX.zeros(6)
-    k = 0.5 * rho * cd * 2.0 * radius
     for x, wt in zip(nodes, weights, strict=True):
         s = 0.5 * length * (x + 1.0)
         p = s * d
@@ -64,6 +70,9 @@ def cylinder_drag_wrench(V: SX, length: float, radius: float, direction: np.ndar
     return wrench
 
 
-def vehicle_damping_force(nu: SX, linear: np.ndarray, quadratic: np.ndarray) -> SX:
-    """Fossen's D(nu) nu with diagonal linear and quadratic terms (LHS sign: resists motion)."""
-    return ca.DM(linear) * nu + ca.DM(quadratic) * smooth_abs(nu) * nu
+def vehicle_damping_force(nu: SX, linear: np.ndarray | SX, quadratic: np.ndarray | SX) -> SX:
+    """Fossen's D(nu) nu with diagonal linear and quadratic terms (LHS sign: resists motion).
+    The coefficients are numbers, or symbols in the parametric model."""
+    lin = linear if isinstance(linear, SX) else ca.DM(linear)
+    quad = quadratic if isinstance(quadratic, SX) else ca.DM(quadratic)
+    return lin * nu + quad * smooth_abs(nu) * nu

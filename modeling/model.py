@@ -121,12 +121,35 @@ def _dynamic_functions(d: dyn.DynamicsSX, k: KinematicsSX) -> dict[str, ca.Funct
     f["energy"] = ca.Function("energy", [q_r, zeta], [kinetic, d.potential],
                               ["q_r", "zeta"], ["kinetic", "potential"])
 
-    # Constrained dynamics (Cheng et al. 2003; DESIGN.md 2.4).
-    q_all, F, J_f, J_b = k.q_all, k.F, k.J_f, k.J_b
     q_u_dot = SX.sym("q_u_dot", lay.n_w)
     tau_r = SX.sym("tau_r", lay.n_r)
     f_d = SX.sym("f_d", 6)
     friction = SX.sym("valve_friction", 3)
+    M_hat, n_hat, q_u_ddot, q_all_dot = constrained_dynamics_exprs(d, k, q_u_dot, tau_r, f_d,
+                                                                   friction)
+    q_all = k.q_all
+    f["M_hat"] = ca.Function("M_hat", [q_all], [M_hat], ["q_all"], ["M_hat"])
+    f["n_hat"] = ca.Function("n_hat", [q_all, q_u_dot], [n_hat], ["q_all", "q_u_dot"],
+                             ["n_hat"])
+    q_v_dot_sym = SX.sym("q_v_dot")
+    f["valve_friction"] = ca.Function(
+        "valve_friction", [q_v_dot_sym, friction],
+        [valve_friction_torque(q_v_dot_sym, friction)], ["q_v_dot", "valve_friction"],
+        ["tau_valve"])
+    f["constrained_forward_dynamics"] = ca.Function(
+        "constrained_forward_dynamics", [q_all, q_u_dot, tau_r, f_d, friction],
+        [q_u_ddot, q_all_dot],
+        ["q_all", "q_u_dot", "tau_r", "f_d", "valve_friction"], ["q_u_ddot", "q_all_dot"])
+    return f
+
+
+def constrained_dynamics_exprs(d: dyn.DynamicsSX, k: KinematicsSX, q_u_dot: SX, tau_r: SX,
+                               f_d: SX, friction: SX) -> tuple[SX, SX, SX, SX]:
+    """(M_hat, n_hat, q_u_ddot, q_all_dot) of the constrained dynamics in k.q_all and the given
+    symbols (Cheng et al. 2003; DESIGN.md 2.4)."""
+    lay = k.layout
+    q_r, zeta = d.q_r, d.zeta
+    q_all, F, J_f, J_b = k.q_all, k.F, k.J_f, k.J_b
     q_r_of_all = q_all[0:lay.n_r]
     zeta_c = F @ q_u_dot
     q_all_dot = k.Lambda @ q_u_dot
@@ -141,27 +164,16 @@ def _dynamic_functions(d: dyn.DynamicsSX, k: KinematicsSX) -> dict[str, ca.Funct
     for body, M_b, w_b in zip(d.bodies, d.body_inertias, d.body_wrenches, strict=True):
         J_body = at_all(body.J)
         JF = J_body @ F
-        M_hat += JF.T @ (ca.DM(M_b) @ JF)
-        n_hat += JF.T @ (ca.DM(M_b) @ (J_body @ zeta_dot_bias) + at_all(w_b))
+        M_c = M_b if isinstance(M_b, SX) else ca.DM(M_b)  # SX: the parametric model
+        M_hat += JF.T @ (M_c @ JF)
+        n_hat += JF.T @ (M_c @ (J_body @ zeta_dot_bias) + at_all(w_b))
     # Exactly symmetric: the lower triangle is the upper one (fewer operations, too).
     M_hat = ca.triu(M_hat) + ca.triu(M_hat, False).T
     q_v_dot = J_f @ q_u_dot
     tau_valve = valve_friction_torque(q_v_dot, friction)
     generalized = F.T @ tau_r + J_b.T @ f_d - J_f.T @ tau_valve
     q_u_ddot = ca.solve(M_hat, generalized - n_hat)
-    f["M_hat"] = ca.Function("M_hat", [q_all], [M_hat], ["q_all"], ["M_hat"])
-    f["n_hat"] = ca.Function("n_hat", [q_all, q_u_dot], [n_hat], ["q_all", "q_u_dot"],
-                             ["n_hat"])
-    q_v_dot_sym = SX.sym("q_v_dot")
-    f["valve_friction"] = ca.Function(
-        "valve_friction", [q_v_dot_sym, friction],
-        [valve_friction_torque(q_v_dot_sym, friction)], ["q_v_dot", "valve_friction"],
-        ["tau_valve"])
-    f["constrained_forward_dynamics"] = ca.Function(
-        "constrained_forward_dynamics", [q_all, q_u_dot, tau_r, f_d, friction],
-        [q_u_ddot, q_all_dot],
-        ["q_all", "q_u_dot", "tau_r", "f_d", "valve_friction"], ["q_u_ddot", "q_all_dot"])
-    return f
+    return M_hat, n_hat, q_u_ddot, q_all_dot
 
 
 def build_model(params: UVMSParams, options: dyn.ModelOptions | None = None,
