@@ -34,6 +34,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                  "uvms.firmware_commands:add_firmware_parser"),
     "joint": ("joint-module model: torque-loop design, seal friction fit",
               "uvms.joint_commands:add_joint_parser"),
+    "sweep": ("run a parameter study (Monte-Carlo and one-at-a-time) on Dask",
+              "uvms.sweep_command:add_sweep_parser"),
 }
 
 
