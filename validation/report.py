@@ -60,6 +60,7 @@ from .scenarios import (
     scenario_cases,
     write_scenario,
 )
+from .sweep_report import sweep_section_html
 
 FIGURE_DPI = 110
 PNG_METADATA: dict[str, str | None] = {"Software": None}  # no version tag: byte-stable PNGs
@@ -978,6 +979,7 @@ def render_html(model: UVMSModel, data: dict[str, ScenarioData], a: LinearAnalys
         *(t.html() for t in tables["margins"]),
         cosim_section_html(out_dir, p.digest),
         pil_section_html(out_dir, p.digest),
+        sweep_section_html(out_dir, p.digest),
         "</body>\n</html>\n",
     ]
     path = out_dir / "report.html"
