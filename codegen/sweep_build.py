@@ -66,7 +66,12 @@ def library(source: str, name: str, compiler: str = "gcc") -> Path:
     return out
 
 
-def load(source: str, name: str, functions: Sequence[str]) -> dict[str, ca.Function]:
-    """The named Functions of ``source``'s compiled library (ca.external)."""
+def load(source: str, name: str, functions: Sequence[str],
+         keep: bool = True) -> dict[str, ca.Function]:
+    """The named Functions of ``source``'s compiled library (ca.external). Without ``keep``
+    the library leaves the cache once loaded (a one-off loop: a rebuilt sample's geometry)."""
     path = library(source, name)
-    return {f: ca.external(f, str(path)) for f in functions}
+    out = {f: ca.external(f, str(path)) for f in functions}
+    if not keep:
+        path.unlink(missing_ok=True)  # mapped already: the loaded code stays valid
+    return out

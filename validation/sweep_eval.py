@@ -12,7 +12,8 @@ How a sample is evaluated (docs/sweep.md):
   sticking valve) run on the parametric M_hat along the nominal task path. A sample needing
   more substeps than the study's loop gets a loop of its own (compiled once per count);
 * a geometric field changed: the model is rebuilt from the sample's file with every check of
-  ``build_model`` and its loop runs in CasADi's virtual machine (no compilation).
+  ``build_model``, and its loop is compiled for that sample alone (and removed from the cache
+  once loaded).
 """
 
 from __future__ import annotations
@@ -172,7 +173,9 @@ def evaluate(spec: StudySpec, job: Job) -> list[dict[str, Any]]:
         if "rebuild" in changed:
             evaluation = "rebuilt"
             model = build_model(params)  # every geometry check of the model
-            loop = StudyLoop.build(model, duration=study.duration, compiled=False)
+            # Compiled for this sample alone (build ~5 s + gcc ~6 s, then 0.35 s per mode)
+            # beats CasADi's virtual machine (~10 s per 30 s run); not kept in the cache.
+            loop = StudyLoop.build(model, duration=study.duration, keep=False)
             names = actuator_names(model)
         else:
             evaluation = "compiled"

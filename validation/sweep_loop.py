@@ -209,7 +209,8 @@ class StudyLoop:
 
     @classmethod
     def build(cls, model: UVMSModel, substeps: int | None = None,
-              duration: float | None = None, compiled: bool = True) -> StudyLoop:
+              duration: float | None = None, compiled: bool = True,
+              keep: bool = True) -> StudyLoop:
         n = ticks(model, duration)
         s = plant_substeps(model, model.params.controller.rate_hz) if substeps is None \
             else substeps
@@ -218,7 +219,7 @@ class StudyLoop:
             return cls(model, {"uvms_sweep_loop": lf.loop,
                                "uvms_sweep_trajectory": lf.trajectory}, n, s)
         source = c_source([lf.loop, lf.trajectory], LOOP_NAME)
-        return cls(model, load(source, LOOP_NAME, LOOP_FUNCTIONS), n, s, source)
+        return cls(model, load(source, LOOP_NAME, LOOP_FUNCTIONS, keep), n, s, source)
 
     @classmethod
     def from_source(cls, model: UVMSModel, source: str, n: int, substeps: int) -> StudyLoop:

@@ -52,6 +52,7 @@ class StudyRun:
     rows: list[dict[str, Any]]  # sorted by job, then mode
     seconds: float
     setup_seconds: float  # model, loop, compilation in the client
+    compute_seconds: float  # from the first task submitted to the last result
     workers: int
     tasks: int
     duplicates: int  # rows of a job received again (a retried chunk) and not kept
@@ -123,6 +124,7 @@ def run_study(study: Study, workers: int | None = None, scheduler: str | None = 
         n_workers = len(client.scheduler_info().get("workers", {})) or 1
         spec_f = client.scatter(spec, broadcast=True, hash=False)
         parts = chunks(jobs, n_workers, chunk_size)
+        t_submit = time.perf_counter()
         token = uuid.uuid4().hex[:8]
         futures = [client.submit(evaluate_chunk, spec_f, part, key=f"uvms-sweep-{token}-{i}",
                                  retries=RETRIES, pure=False) for i, part in enumerate(parts)]
@@ -144,6 +146,7 @@ def run_study(study: Study, workers: int | None = None, scheduler: str | None = 
             progress(sum(len(v) for v in by_job.values()))
             if on_task is not None:
                 on_task(done_tasks)
+        compute = time.perf_counter() - t_submit
     finally:
         client.close()
         if cluster is not None:
@@ -155,4 +158,5 @@ def run_study(study: Study, workers: int | None = None, scheduler: str | None = 
                            f"(first: {missing[:5]})")
     rows = [r for jid in sorted(by_job, key=order.__getitem__) for r in by_job[jid]]
     return StudyRun(rows=rows, seconds=time.perf_counter() - t0, setup_seconds=setup,
-                    workers=n_workers, tasks=len(futures), duplicates=duplicates)
+                    compute_seconds=compute, workers=n_workers, tasks=len(futures),
+                    duplicates=duplicates)
