@@ -4,8 +4,8 @@ sample changes the parameter file.
 A study names a scenario and its cases ("modes"), the uncertain fields of the parameter file
 with their distributions, the number of samples and a seed. Every problem is reported at once,
 one line each, naming the key (a ParameterError, exit status 2 in the command). The samples
-are drawn here, in the client, from one numpy Generator seeded with the study's seed, field by
-field in file order: the same study gives the same samples whatever the cluster.
+are drawn here, in the client, from one numpy Generator seeded with the study's seed, sample by
+sample: the same study gives the same samples whatever the cluster.
 """
 
 from __future__ import annotations
@@ -384,23 +384,27 @@ def load_study(path: Path, default_params: Path) -> Study:
 
 
 def draw(study: Study) -> list[list[Any]]:
-    """values[i][j]: sample i's value of uncertain field j (or its factor with scale)."""
+    """values[i][j]: sample i's value of uncertain field j (or its factor with scale).
+
+    Drawn sample by sample, field by field in file order, from one Generator seeded with the
+    study's seed: sample i does not depend on the number of samples, so a study extended to
+    more samples keeps its first ones."""
     rng = np.random.default_rng(study.seed)
-    n = study.samples
-    cols: list[list[Any]] = []
-    for u in study.uncertain:
-        a = u.args
-        if u.distribution == "uniform":
-            col = list(rng.uniform(a["low"], a["high"], n))
-        elif u.distribution == "normal":
-            col = list(rng.normal(a["mean"], a["std"], n))
-        elif u.distribution == "lognormal":
-            col = list(a["median"] * np.exp(a["sigma"] * rng.standard_normal(n)))
-        else:
-            idx = rng.integers(0, len(a["values"]), n)
-            col = [copy.deepcopy(a["values"][k]) for k in idx]
-        cols.append([float(v) if isinstance(v, (float, np.floating)) else v for v in col])
-    return [[c[i] for c in cols] for i in range(n)]
+    out: list[list[Any]] = []
+    for _ in range(study.samples):
+        row: list[Any] = []
+        for u in study.uncertain:
+            a = u.args
+            if u.distribution == "uniform":
+                row.append(float(rng.uniform(a["low"], a["high"])))
+            elif u.distribution == "normal":
+                row.append(float(rng.normal(a["mean"], a["std"])))
+            elif u.distribution == "lognormal":
+                row.append(float(a["median"] * np.exp(a["sigma"] * rng.standard_normal())))
+            else:
+                row.append(copy.deepcopy(a["values"][int(rng.integers(0, len(a["values"])))]))
+        out.append(row)
+    return out
 
 
 def _scaled(nominal: Any, factor: float) -> Any:
