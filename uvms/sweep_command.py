@@ -45,8 +45,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.chunk_size is not None and args.chunk_size < 1:
         raise ParameterError([f"--chunk-size: must be at least 1, got {args.chunk_size}"],
                              "uvms sweep")
+    from codegen.outdir import OutputDirError, prepare_output_dir
+
     study = load_study(args.study, DEFAULT_PARAMS)
     out = args.out if args.out is not None else DEFAULT_OUT / "sweep" / study.name
+    try:
+        prepare_output_dir(out)  # before minutes of work, not after
+    except OutputDirError as exc:
+        print(f"uvms: error: {exc}", file=sys.stderr)
+        return 2
     print(f"uvms sweep: study {study.name}: {study.samples} samples x {len(study.modes)} modes "
           f"of {study.scenario}, {len(study.uncertain)} uncertain fields "
           f"({'all runtime inputs' if study.runtime_only else 'geometry: rebuilt per sample'})"
