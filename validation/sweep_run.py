@@ -116,7 +116,8 @@ def run_study(study: Study, workers: int | None = None, scheduler: str | None = 
     if scheduler is None:
         n_workers = workers or os.cpu_count() or 1
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=":0",  # any free port: no clash
+                               silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout=30)
