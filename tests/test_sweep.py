@@ -45,9 +45,8 @@ values = [[20.0, 20.0, 20.0], [20.0, 20.0, 20.0], [90.0, 90.0, 90.0]]  # 90: uns
 
 [[uncertain]]
 field = "valve.coulomb_friction"
-distribution = "uniform"
-low = 1.0
-high = 2.5
+distribution = "list"
+values = [1.5, 2.0, 4.0]           # 4 N m: a stiffer valve, a loop with more RK4 substeps
 """
 
 
@@ -203,6 +202,10 @@ def test_invalid_samples_are_recorded_with_their_reason(local_run):
             assert r["evaluation"] == "compiled"
             if r["case"] == "non-cooperative":
                 assert r["peak_X"] == 0.0
+    stiff = [r for r in samples if r["valve.coulomb_friction"] == 4.0 and r["status"] == "ok"]
+    assert stiff and all(r["substeps"] > 2 for r in stiff)
+    assert {r["substeps"] for r in samples
+            if r["valve.coulomb_friction"] == 2.0 and r["status"] == "ok"} == {2}
     kinds = [(r["kind"], r["varied"]) for r in sens]
     assert kinds[:2] == [("nominal", ""), ("nominal", "")]
     assert len(sens) == 2 * (1 + 2 * len(study.uncertain))

@@ -18,6 +18,7 @@ How a sample is evaluated (docs/sweep.md):
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -73,9 +74,23 @@ class Context:
     loops: dict[int, StudyLoop] = field(default_factory=dict)
 
     def loop(self, substeps: int) -> StudyLoop:
+        """The loop for ``substeps``: built, compiled and its source kept in the cache by the
+        study's key on first use (any worker), then loaded from there (no rebuild)."""
         if substeps not in self.loops:
-            self.loops[substeps] = StudyLoop.build(self.model, substeps,
-                                                   self.spec.study.duration)
+            from codegen.sweep_build import cache_dir
+
+            kept = cache_dir() / f"source_{self.spec.key}_{substeps}.c"
+            if kept.is_file():
+                loop = StudyLoop.from_source(self.model, kept.read_text(), self.spec.n,
+                                             substeps)
+            else:
+                loop = StudyLoop.build(self.model, substeps, self.spec.study.duration)
+                assert loop.source is not None
+                kept.parent.mkdir(parents=True, exist_ok=True)
+                tmp = kept.with_name(f"{kept.name}.{os.getpid()}.tmp")
+                tmp.write_text(loop.source)
+                os.replace(tmp, kept)  # whole or absent for the other workers
+            self.loops[substeps] = loop
         return self.loops[substeps]
 
 
