@@ -3,11 +3,11 @@
 parameter files.
 
 Tolerances: the compiled loop runs the same operations in the same order as CasADi's virtual
-machine (no FMA contraction), so with the file's own parameters it reproduces the Python loop
-to rounding; with changed dynamic parameters the parametric plant folds its constants
-differently (theta entries instead of constants), which moves the last bits: 1e-10 N m on the
-efforts (which are ~1 N m; a wrong theta entry moves them by 1e-3 or more) and 1e-11 rad on
-the configuration over 1.5 s.
+machine (no FMA contraction); measured, it reproduces the Python loop bit for bit, with the
+file's parameters and with changed ones. The tolerances leave room for another compiler or
+CasADi folding the theta entries in another order: 1e-10 N m on the efforts (which are ~1 N m;
+a wrong theta entry moves them by 1e-3 or more) and 1e-11 rad on the configuration over
+1.5 s.
 """
 
 from __future__ import annotations
