@@ -294,3 +294,40 @@ def test_real_scheduler_and_workers_and_a_killed_worker(cache, local_run, tmp_pa
                     p.wait(timeout=10)
                 except subprocess.TimeoutExpired:
                     p.kill()
+
+
+def test_a_geometry_sample_is_rebuilt_and_matches_the_python_loop(cache, tmp_path):
+    """A mount position (geometry) is not a runtime input: the sample's model is rebuilt with
+    every check and its loop compiled for it; its peaks are those of the Python loop of a model
+    built from the same file (0.5 s of the turn)."""
+    import numpy as np
+
+    from modeling.model import build_model
+    from modeling.params import parse_params
+    from validation.closed_loop import ClosedLoop, ClosedLoopCase
+    from validation.scenarios import actuator_names
+    from validation.sweep_eval import Job, context
+    from validation.sweep_eval import evaluate as evaluate_job
+    from validation.sweep_run import prepare
+    from validation.sweep_study import apply
+
+    raw = {"scenario": "valve-turn", "samples": 1, "seed": 1, "duration": 0.5,
+           "params": str(PARAMS),
+           "uncertain": [{"field": "arms.working.mount_position[0]", "distribution": "list",
+                          "values": [0.23]}]}
+    study = parse_study(raw, "g.toml", ROOT, PARAMS)
+    assert not study.runtime_only
+    spec = prepare(study)
+    rows = evaluate_job(spec, Job(id=0, kind="sample", values={0: 0.23}))
+    assert [r["evaluation"] for r in rows] == ["rebuilt", "rebuilt"]
+    model = build_model(parse_params(apply(study, {0: 0.23}), "g"))
+    names = actuator_names(model)
+    for r in rows:
+        ref = ClosedLoop(model).run(ClosedLoopCase("g", mode=r["case"], duration=0.5))
+        want = np.max(np.abs(ref.tau_r), axis=0)
+        got = np.array([r[f"peak_{a}"] for a in names])
+        assert np.max(np.abs(got - want)) <= 1e-10
+    # The nominal geometry gives other peaks: the rebuild is seen.
+    nominal = ClosedLoop(context(spec).model).run(ClosedLoopCase("n", mode="cooperative",
+                                                                 duration=0.5))
+    assert abs(np.max(np.abs(nominal.tau_r[:, 8])) - rows[1]["peak_W3"]) > 1e-4
