@@ -76,3 +76,43 @@ def _interrupt_and_check(proc: subprocess.Popen, out: Path) -> None:
     assert not list(out.rglob("*.csv")) and not list(out.rglob("*.json"))
     time.sleep(0.5)
     assert not [w for w in workers if _alive(w)]  # no worker left running
+
+
+class _SleepyLoop:
+    """Stands in for ClosedLoop in run_cases: each case sleeps and returns its name."""
+
+    def run(self, case, progress=None):
+        time.sleep(0.5)
+        return case.name
+
+
+def _sigint_blocked(tid: int) -> bool:
+    text = Path(f"/proc/self/task/{tid}/status").read_text()
+    mask = int(next(line.split()[1] for line in text.splitlines()
+                    if line.startswith("SigBlk:")), 16)
+    return bool(mask & (1 << (signal.SIGINT - 1)))
+
+
+def test_only_the_main_thread_can_take_sigint_while_cases_run():
+    """Why one Ctrl-C could be lost (4 of 11 tries, and once in a full suite run): the kernel
+    may hand a process-directed SIGINT to a helper thread of the process pool, which CPython
+    does not pass on to the main thread blocked in its wait. While run_cases waits, every
+    thread but the main one blocks SIGINT (checked from /proc), and the main thread does not."""
+    import threading
+
+    from validation.closed_loop import ClosedLoopCase
+    from validation.scenarios import run_cases
+
+    seen: list[tuple[bool, list[bool]]] = []
+    main = threading.main_thread().native_id
+
+    def progress(label):  # called in the main thread after each case
+        tids = [int(t.name) for t in Path("/proc/self/task").iterdir()]
+        seen.append((_sigint_blocked(main), [_sigint_blocked(t) for t in tids if t != main]))
+        return lambda frac: None
+
+    cases = [ClosedLoopCase(f"c{i}") for i in range(3)]
+    done = run_cases(_SleepyLoop(), cases, "test", progress=progress, workers=2)
+    assert done == {c.name: c.name for c in cases}
+    assert seen and all(not main_blocked and others and all(others)
+                        for main_blocked, others in seen), seen

@@ -278,7 +278,17 @@ def run_cases(loop: ClosedLoop, cases: list[ClosedLoopCase], label: str,
     pool = ProcessPoolExecutor(max_workers=min(workers, len(cases)),
                                mp_context=mp.get_context("fork"), initializer=_ignore_interrupts)
     try:
-        futures = {pool.submit(_run_forked, c): c.name for c in cases}
+        # A process-directed SIGINT goes to any thread that does not block it. When CPython
+        # takes it on one of the pool's helper threads while the main thread waits on a lock,
+        # the main thread is never told (its eval breaker stays unset) and Ctrl-C is lost
+        # until the run ends. The helper threads and the workers are created inside submit():
+        # with SIGINT blocked there they inherit the block, and the signal can only reach the
+        # main thread. A Ctrl-C in between stays pending and is raised on the unblock.
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            futures = {pool.submit(_run_forked, c): c.name for c in cases}
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         done: dict[str, ClosedLoopResult] = {}
         for f in as_completed(futures):
             done[futures[f]] = f.result()
