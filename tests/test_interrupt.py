@@ -40,12 +40,21 @@ def test_one_ctrl_c_stops_simulate(tmp_path):
     out = tmp_path / "out"
     proc = subprocess.Popen([str(UVMS), "simulate", "--scenario", "disturbance", "--out",
                              str(out)], stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_as_foreground_job)
     try:
         _interrupt_and_check(proc, out)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _as_foreground_job() -> None:
+    """The signal state of a command started at a terminal: SIGINT at its default and not
+    blocked. A suite started in the background by a non-interactive shell (`pytest ... &`)
+    runs with SIGINT ignored, which every child inherits, and Python then installs no
+    KeyboardInterrupt handler: Ctrl-C could not reach uvms at all."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def _interrupt_and_check(proc: subprocess.Popen, out: Path) -> None:
@@ -94,10 +103,10 @@ def _sigint_blocked(tid: int) -> bool:
 
 
 def test_only_the_main_thread_can_take_sigint_while_cases_run():
-    """Why one Ctrl-C could be lost (4 of 11 tries, and once in a full suite run): the kernel
-    may hand a process-directed SIGINT to a helper thread of the process pool, which CPython
-    does not pass on to the main thread blocked in its wait. While run_cases waits, every
-    thread but the main one blocks SIGINT (checked from /proc), and the main thread does not."""
+    """One way a Ctrl-C can be lost: the kernel may hand a process-directed SIGINT to a helper
+    thread of the process pool, and CPython does not tell the main thread blocked in its wait.
+    While run_cases waits, every thread but the main one blocks SIGINT (checked from /proc),
+    and the main thread does not."""
     import threading
 
     from validation.closed_loop import ClosedLoopCase

@@ -280,10 +280,11 @@ def run_cases(loop: ClosedLoop, cases: list[ClosedLoopCase], label: str,
     try:
         # A process-directed SIGINT goes to any thread that does not block it. When CPython
         # takes it on one of the pool's helper threads while the main thread waits on a lock,
-        # the main thread is never told (its eval breaker stays unset) and Ctrl-C is lost
-        # until the run ends. The helper threads and the workers are created inside submit():
-        # with SIGINT blocked there they inherit the block, and the signal can only reach the
-        # main thread. A Ctrl-C in between stays pending and is raised on the unblock.
+        # the main thread is not told (its eval breaker stays unset) and Ctrl-C can wait
+        # for the next event or be lost. The helper threads and the workers are created
+        # inside submit(): with SIGINT blocked there they inherit the block, and the signal
+        # can only reach the main thread. A Ctrl-C in between stays pending and is raised
+        # on the unblock.
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             futures = {pool.submit(_run_forked, c): c.name for c in cases}
