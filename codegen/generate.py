@@ -344,6 +344,9 @@ def _param_constants(model: UVMSModel) -> list[tuple[str, str, list[float] | flo
         ("DEFAULT_OBSERVER_BANDWIDTH",
          "default disturbance-observer bandwidth (runtime input observer_bandwidth, 1/s)",
          p.observer.bandwidth),
+        ("FIRMWARE_OBSERVER_BANDWIDTH",
+         "the vehicle firmware's disturbance-observer bandwidth (1/s): on the joint modules' "
+         "encoder rates", p.observer.firmware_bandwidth),
     ]
 
 

@@ -542,7 +542,7 @@ SCHEMA: dict[str, Any] = {
         "rate_hz": number(lo=MIN_CONTROL_RATE_HZ, hi=MAX_CONTROL_RATE_HZ),
     },
     "disturbance": {"force": number(nonneg=True), "direction_deg": number(lo=-360.0, hi=360.0)},
-    "observer": {"bandwidth": number(positive=True)},
+    "observer": {"bandwidth": number(positive=True), "firmware_bandwidth": number(positive=True)},
     "arms": {"working": ARM_SCHEMA, "clamping": ARM_SCHEMA},
     "joint_module": JOINT_MODULE_SCHEMA,
 }
@@ -829,6 +829,7 @@ class Observer:
     """Defaults of the disturbance observer (modeling/observer.py); runtime inputs there."""
 
     bandwidth: float  # 1/s
+    firmware_bandwidth: float  # 1/s, the vehicle firmware's, on the joint modules' encoder rates
 
 
 @dataclass(frozen=True)

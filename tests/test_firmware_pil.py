@@ -119,17 +119,21 @@ def test_disturbance_compensation_over_the_bus(built, model, loop):
         pil.pil_case(model, "valve-turn", "cooperative", dur, "measured")
 
 
-def test_the_observer_needs_the_delivered_joint_torques(built, model, loop):
-    """Why the firmware's observer estimate is off in the PIL loop (docs/firmware_pil.md,
-    "Observer inputs"): the modules' torque sensor sits before the seal (delivered = sensed -
-    seal, up to the sensor's damping term), and the Python observer on the PIL trajectory is
-    exact with the delivered joint torques, off by the seal with the sensed ones (the
-    JointFeedback torque) and by the seal-compensation error with the commanded ones; and the
-    JointFeedback joint rates are too noisy for the observer's 100 1/s bandwidth."""
-    from validation.pil_observer_inputs import image_rates, input_errors
+def test_the_observer_takes_the_reported_joint_torques_at_its_bandwidth(built, model, loop):
+    """The firmware's observer inputs in the PIL loop (docs/firmware_pil.md, "Observer
+    inputs"): the modules' torque sensor sits before the seal (delivered = sensed - seal, up to
+    the sensor's damping term), so they report the sensed torque less their seal estimate
+    (JointFeedback.torque), which the Python observer on the PIL trajectory takes far better
+    than the commanded or the sensed torques; the JointFeedback joint rates are too noisy for
+    100 1/s, and at [observer] firmware_bandwidth the firmware's own estimate is within
+    issue 12's 10 % after 2 s."""
+    from validation.pil_observer_inputs import image_rates, input_errors, relative_error
 
-    # 3 s: the errors are taken after issue 12's 2 s (measured: delivered 2.8e-4 max, commanded
-    # 0.31 mean, sensed 0.61 mean; max |delivered - (sensed - seal)| 5.8e-4 N m, seal rms 0.72)
+    # 3 s: the errors are taken after issue 12's 2 s. Measured: max |delivered - (sensed -
+    # seal)| 6.3e-5 N m; mean errors delivered 3.2e-5, reported 0.050 (torque rms 0.053 N m
+    # off the delivered: the true seal drifts from the calibration), commanded 0.214, sensed
+    # 0.616; with the JointFeedback rates, sliced: delivered 0.213 at 100 1/s, 0.017 at 5 1/s;
+    # the firmware's estimate 0.047 mean, 0.077 max.
     run = pil.run_pil(model, loop, "disturbance", "cooperative", 3.0, compensation="observer")
     fw = run.firmware
     delivered = run.result.tau_r[:, 6:]
@@ -137,17 +141,24 @@ def test_the_observer_needs_the_delivered_joint_torques(built, model, loop):
     assert np.sqrt(np.mean(fw.seal_torque[:, :5] ** 2)) > 0.3  # the seal is not small
     err = {e.name: e for e in input_errors(model, loop, run)}
     assert err["delivered"].max < 1e-3, err
-    assert err["commanded"].mean > 0.1 and err["sensed"].mean > 0.3, err
-    assert err["sensed"].mean > err["commanded"].mean, err
-    # The joint rates: the modules' JointFeedback rates are off the plant's by rms 2.6e-3 rad/s
-    # (measured), six times docs/observer.md's 4e-4 limit for 100 1/s: with them even the
-    # delivered torques give 34 % (sliced as the firmware); at 3 1/s 1.4 %.
+    assert err["reported"].rms_torque_error < 0.1, err
+    assert err["reported"].mean < 0.1 and err["reported"].mean < 0.5 * err["commanded"].mean
+    assert err["sensed"].mean > err["commanded"].mean > 0.1, err
     fb = image_rates(model, run)
     assert np.sqrt(np.mean((fb - run.result.q_u_dot) ** 2)) > 1e-3
-    noisy = input_errors(model, loop, run, inputs=("delivered",), every=7, rates=fb)[0]
+    fast = input_errors(model, loop, run, inputs=("delivered",), every=7, rates=fb,
+                        bandwidth=model.params.observer.bandwidth)[0]
     slow = input_errors(model, loop, run, inputs=("delivered",), every=7, rates=fb,
-                        bandwidth=3.0)[0]
-    assert noisy.mean > 0.1 and slow.mean < 0.05, (noisy, slow)
+                        bandwidth=model.params.observer.firmware_bandwidth)[0]
+    assert fast.mean > 0.1 and slow.mean < 0.05, (fast, slow)
+    own = relative_error(run, run.result.f_d_hat)[run.result.t >= 2.0]
+    assert own.max() < 0.1, (own.mean(), own.max())
+    # and the run within the observer tolerances of the Python loop's at the same bandwidth
+    ref = loop.run(pil.pil_case(model, "disturbance", "cooperative", 3.0, "observer"))
+    assert ref.case.observer_bandwidth == model.params.observer.firmware_bandwidth
+    cmp = pil_check.compare(model, run.result, ref, "disturbance", "cooperative",
+                            run.fault_time, "observer")
+    assert cmp.passed, cmp.lines()
 
 
 def test_two_runs_are_identical(built, model, loop, tmp_path):

@@ -121,8 +121,11 @@ def pil_case(model: UVMSModel, scenario: str, mode: str, duration: float,
     if compensation == "measured":
         return ClosedLoopCase(f"{prefix}measured-compensation", mode=ctrl_mode, disturbance=f,
                               compensate=True, duration=duration)
+    # The firmware runs its observer at [observer] firmware_bandwidth (its joint rates are the
+    # modules' encoder rates): the reference runs the Python observer at the same bandwidth.
     return ClosedLoopCase(f"{prefix}observer-compensation", mode=ctrl_mode, disturbance=f,
-                          compensate=True, observer=True, duration=duration)
+                          compensate=True, observer=True, duration=duration,
+                          observer_bandwidth=model.params.observer.firmware_bandwidth)
 
 
 @dataclass
@@ -139,9 +142,10 @@ class FirmwareLog:
     f_d_hat: np.ndarray  # (N, 2) last VehicleDisturbance estimate X, Y (N)
     unexplained: np.ndarray  # (N,) its max |r_unexplained| (N m)
     # The modules' side of the joint torques over [t_k, t_k+1) (validation/pil_observer_inputs.py):
-    sensed_torque: np.ndarray  # (N, 6) mean torque-sensor reading (JointFeedback.torque), N m
+    sensed_torque: np.ndarray  # (N, 6) mean torque-sensor reading, N m
     seal_torque: np.ndarray  # (N, 6) mean true seal torque (between sensor and link), N m
     feedback_rate: np.ndarray  # (N, 6) the modules' JointFeedback rate of the period, rad/s
+    feedback_torque: np.ndarray  # (N, 6) their JointFeedback torque (sensed - seal estimate)
 
 
 @dataclass
@@ -196,6 +200,7 @@ class _Host:
         self.sensed = np.zeros(6)  # last joint_period: mean sensed torque per module
         self.seal = np.zeros(6)  # and its mean true seal torque
         self.rate = np.zeros(6)  # and its JointFeedback rate
+        self.reported = np.zeros(6)  # and its JointFeedback torque
 
     def _log(self, direction: bytes, frames: list[Frame]) -> None:
         for f in frames:
@@ -277,6 +282,7 @@ class _Host:
             torque[m], states[m] = r.torque_nm, r.state
             self.sensed[m], self.seal[m] = r.sensed_torque_nm, r.seal_torque_nm
             self.rate[m] = r.feedback_rate_rad_s
+            self.reported[m] = r.feedback_torque_nm
             bus = WORKING_ARM if m < 3 else CLAMPING_ARM
             self.pending += [Frame(bus, ident, data) for ident, data in r.frames]
         return torque, states
@@ -325,7 +331,8 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
     out_res = np.zeros(n)
     fw = FirmwareLog(np.empty((n, 6)), np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 6)),
                      np.empty(n), np.empty(n, int), np.empty((n, 6), int), np.zeros((n, 2)),
-                     np.zeros(n), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)))
+                     np.zeros(n), np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 6)),
+                     np.zeros((n, 6)))
     try:
         vehicle = VehicleQemu(image, codec)
     except fb.FirmwareError as exc:
@@ -378,6 +385,7 @@ def run_pil(model: UVMSModel, loop: ClosedLoop, scenario: str, mode: str, durati
             joint_torque, fw.joint_state[k] = host.joint_period(q, zeta)
             fw.sensed_torque[k], fw.seal_torque[k] = host.sensed, host.seal
             fw.feedback_rate[k] = host.rate
+            fw.feedback_torque[k] = host.reported
             wrench = (thrusters.wrench_of_pulses(host.esc, host.servo)
                       if wrench_source == "pulses"
                       else host.wrench_telemetry.copy())

@@ -63,16 +63,22 @@ TOLERANCES = {
     # first second 0.875 / 0 / 0.246 / 3.18e-3.
     "disturbance+measured/vehicle-only": {"valve_angle": 6e-3, "joint_torque": 1.2,
                                           "wrench_planar": 25.0, "wrench_out_of_plane": 20.0},
-    # observer (the firmware's, sliced): valve 2.29e-2 (29.95 s), joints 2.22 (W1, 27.98 s),
-    # planar 4.56 (X, 27.97 s), Z K M 11.7 (0.27 s). Not the measured case's agreement: the
-    # firmware's estimate is off by 22 % of |f_d| on average over 2..27 s (84 % at worst), the
-    # Python observer's by 8e-5, because the PIL joints deliver their commands only up to the
-    # joint modules' torque-loop and seal-compensation errors, which the momentum residual sees
-    # like a disturbance (max |r_unexplained| 2.7 N m against 1e-3; docs/firmware_pil.md).
-    # vehicle-only with the observer is beyond these (planar 42 N at 28.8 s: the wrong estimate
-    # is all thrust there): it fails, as it should (docs/firmware_pil.md).
-    "disturbance+observer": {"valve_angle": 4e-2, "joint_torque": 4.0, "wrench_planar": 8.0,
-                             "wrench_out_of_plane": 20.0},
+    # observer (the firmware's, sliced, at [observer] firmware_bandwidth 5 1/s on the modules'
+    # JointFeedback torques; the reference's observer at the same bandwidth): valve 9.7e-3
+    # (30 s), joints 0.563 (W1, 0.20 s), planar 1.67 (N, 0.15 s), Z K M 6.31 (0.32 s). Wider
+    # than the measured case's valve bound: the firmware's estimate is off by 8 % of |f_d| on
+    # average after 2 s (the modules' seal-estimate error and encoder rates, up to 46 % once
+    # the joints come to rest after 25 s), the Python observer's by < 2e-3 (docs/firmware_pil.md).
+    "disturbance+observer": {"valve_angle": 2e-2, "joint_torque": 1.2, "wrench_planar": 3.0,
+                             "wrench_out_of_plane": 12.0},
+    # vehicle-only: the estimate's error is all thrust: planar 7.49 (X, 29.9 s), valve 9.45e-3,
+    # joints 0.544, Z K M 2.88.
+    "disturbance+observer/vehicle-only": {"valve_angle": 2e-2, "joint_torque": 1.2,
+                                          "wrench_planar": 14.0, "wrench_out_of_plane": 12.0},
+    # non-cooperative (no thrust): valve 9.5e-3, joints 0.749 (C2, 2.29 s: the arms' swing
+    # after the 20 N step, as without compensation).
+    "disturbance+observer/non-cooperative": {"valve_angle": 2e-2, "joint_torque": 1.5,
+                                             "wrench_planar": 3.0, "wrench_out_of_plane": 12.0},
 }
 
 

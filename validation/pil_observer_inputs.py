@@ -6,14 +6,17 @@ thrusters' wrench that acted over [t_k-1, t_k)) with each candidate for the join
 that period:
 
 - ``delivered``: what the joint modules delivered to the links (the plant's joint torques);
-- ``commanded``: the JointTorqueCmd values (the firmware's observer input);
-- ``sensed``: the modules' torque-sensor reading (the JointFeedback ``torque`` signal before
-  its 2.5 mN m quantisation).
+- ``reported``: the modules' JointFeedback ``torque`` (the sensed torque less their seal
+  estimate, 2.5 mN m quantisation: the firmware's observer input);
+- ``commanded``: the JointTorqueCmd values;
+- ``sensed``: the modules' torque-sensor reading.
 
 The joint model puts the sensor before the seal (delivered = sensed - true seal, the sensor's
 own damping term aside: firmware/joint/src/joint_sil.c), so the estimate with ``sensed`` carries
-the whole seal torque and the one with ``commanded`` the modules' seal-compensation and
-torque-loop errors. The estimate error is |f_hat_xy - f_d_xy| / |f_d_xy| (issue 12: within 10 %).
+the whole seal torque, the one with ``reported`` the error of the modules' seal estimate (the
+true seal drifts from the calibration: [joint_module.test_rig] true_seal_scale), and the one
+with ``commanded`` also their torque-loop errors. The estimate error is
+|f_hat_xy - f_d_xy| / |f_d_xy| (issue 12: within 10 %).
 
     .venv/bin/python -m validation.pil_observer_inputs [--duration S] [--mode MODE]
                                                       [--bandwidths BW ...] [--until S]
@@ -32,7 +35,7 @@ from modeling.observer import initial_state
 from .closed_loop import ClosedLoop
 from .pil import PIL_MODES, PilRun, run_pil, stderr_progress
 
-INPUTS = ("delivered", "commanded", "sensed")
+INPUTS = ("delivered", "reported", "commanded", "sensed")
 SETTLED = 2.0  # s: issue 12's "within 10 % in under 2 s"; errors are taken from here on
 
 
@@ -47,8 +50,9 @@ class InputError:
 def joint_inputs(run: PilRun) -> dict[str, np.ndarray]:
     """The candidate joint torques (N, 6) over [t_k, t_k+1) of a PIL run."""
     fw = run.firmware
-    return {"delivered": run.result.tau_r[:, 6:], "commanded": fw.torque_cmd,
-            "sensed": fw.sensed_torque}
+    # Logged like the sensed torque: the mean over [t_k, t_k+1) (the vehicle has it at t_k+1).
+    return {"delivered": run.result.tau_r[:, 6:], "reported": fw.feedback_torque,
+            "commanded": fw.torque_cmd, "sensed": fw.sensed_torque}
 
 
 def image_rates(model: UVMSModel, run: PilRun) -> np.ndarray:
@@ -62,10 +66,11 @@ def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: n
                       bandwidth: float | None = None, every: int = 1,
                       rates: np.ndarray | None = None) -> np.ndarray:
     """f_hat (N, 6) of the Python observer on the run's trajectory with ``joints``
-    (``bandwidth`` 1/s, default the parameter file's). ``every`` > 1 is the firmware's sliced
-    schedule (firmware/README.md): one evaluation every ``every`` periods with the mean efforts
-    since the last one over dt = that many periods, its estimate used from ``every`` - 1
-    periods later. ``rates``: q_u_dot (N, n_w) instead of the plant's (``image_rates``)."""
+    (``bandwidth`` 1/s, default the parameter file's ``bandwidth``). ``every`` > 1 is the
+    firmware's sliced schedule (firmware/README.md): one evaluation every ``every`` periods
+    with the mean efforts since the last one over dt = that many periods, its estimate used
+    from ``every`` - 1 periods later. ``rates``: q_u_dot (N, n_w) instead of the plant's
+    (``image_rates``)."""
     r = run.result
     qd = r.q_u_dot if rates is None else rates
     obs = loop.observer
@@ -120,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=5.0)
     ap.add_argument("--mode", choices=sorted(PIL_MODES), default="cooperative")
     ap.add_argument("--bandwidths", type=float, nargs="*", default=[],
-                    help="also the commanded input at these observer bandwidths (1/s)")
+                    help="also these observer bandwidths (1/s) besides the parameter file's two")
     ap.add_argument("--until", type=float, default=float("inf"),
                     help="errors over 2 s <= t < UNTIL (default: the whole run)")
     args = ap.parse_args(argv)
@@ -132,19 +137,21 @@ def main(argv: list[str] | None = None) -> int:
     fw_err = relative_error(run, run.result.f_d_hat)[(t >= SETTLED) & (t < args.until)]
     print(f"disturbance {args.mode} observer, {args.duration:g} s; errors over {SETTLED} s <= t "
           f"< {args.until:g} s")
-    print(f"  firmware estimate (telemetry): mean {fw_err.mean():.4f} max {fw_err.max():.4f}")
+    obs = model.params.observer
+    print(f"  firmware estimate (telemetry, {obs.firmware_bandwidth:g} 1/s): mean "
+          f"{fw_err.mean():.4f} max {fw_err.max():.4f}")
     for e in input_errors(model, loop, run, until=args.until):
         print(f"  Python observer on {e.name:9s}: mean {e.mean:.4f} max {e.max:.4f} "
               f"(input - delivered rms {e.rms_torque_error:.3f} N m)")
     fb = image_rates(model, run)
     rms = float(np.sqrt(np.mean((fb - run.result.q_u_dot) ** 2)))
     print(f"  JointFeedback rates - plant rates: rms {rms:.2e} rad/s")
-    for bw in [None, *args.bandwidths]:
+    for bw in dict.fromkeys([obs.firmware_bandwidth, obs.bandwidth, *args.bandwidths]):
         for rates, what in ((None, "plant rates"), (fb, "JointFeedback rates")):
             for e in input_errors(model, loop, run, bandwidth=bw, until=args.until, every=7,
-                                  inputs=("delivered", "commanded"), rates=rates):
-                print(f"  sliced, {bw or model.params.observer.bandwidth:g} 1/s, {what:19s}, "
-                      f"{e.name:9s}: mean {e.mean:.4f} max {e.max:.4f}")
+                                  inputs=("delivered", "reported", "commanded"), rates=rates):
+                print(f"  sliced, {bw:g} 1/s, {what:19s}, {e.name:9s}: mean {e.mean:.4f} "
+                      f"max {e.max:.4f}")
     return 0
 
 

@@ -2,6 +2,7 @@
  * (boards/host/joint_board_host.h): frames in through the board's queue, the module on the test
  * rig, frames out; the command timeout, a hardware fault and a module index that names no
  * module, end to end. Host only (the QEMU board's loop is the processor-in-the-loop test). */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -82,7 +83,11 @@ static void test_module_follows_commands_and_times_out(void)
     FW_CHECK_EQ_INT(feedbacks, 30000u / UVMS_JOINT_TORQUE_LOOPS_PER_OUTER);
     FW_CHECK(fb.enabled && !fb.fault);
     FW_CHECK_NEAR((float)joint_board_host_output_torque(), 2.0f, 0.2f);
-    FW_CHECK_NEAR(fb.torque_nm, (float)joint_board_host_sensed_torque(), 0.1f);
+    /* The feedback torque is the link's (sensed less the seal estimate), not the sensor's. */
+    /* Measured: feedback 2.00, output 1.91, sensed 2.26 N m (the true seal is off the
+     * calibration: params true_seal_scale). */
+    FW_CHECK_NEAR(fb.torque_nm, (float)joint_board_host_output_torque(), 0.1f);
+    FW_CHECK(fabs(joint_board_host_sensed_torque() - joint_board_host_output_torque()) > 0.3);
     FW_CHECK_EQ_INT(joint_board_host_watchdog_kicks(), 30001);
     FW_CHECK_EQ_INT(g_app.tx_dropped, 0);
     /* The commands stop (the last one came 20 periods ago): 5 outer periods after it the

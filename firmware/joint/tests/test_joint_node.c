@@ -209,7 +209,7 @@ static void test_feedback_every_outer_period_and_heartbeat(void)
     uvms_bus_msg m;
     joint_board_sample s;
     uint32_t k, feedbacks = 0, heartbeats = 0, last_fb = 0;
-    float sum = 0.0f, mean_sent = 0.0f;
+    float sum = 0.0f, mean_sent = 0.0f, angle = 0.25f, seal_max = 0.0f;
     start_at(0.25f);
     uvms_rx_init_monitor(&mon);
     f = enable_frame(true);
@@ -222,9 +222,13 @@ static void test_feedback_every_outer_period_and_heartbeat(void)
             (void)joint_node_receive(&g_n, &g_c, &f);
             sum = 0.0f;
         }
-        s = jt_sample(&g_c.cal, t, 0.25f, 0u);
+        /* The joint turns (0.2 rad/s) so that the seal estimate is not 0: the feedback
+         * torque is the sensed torque less it (the link's torque), not the sensed one. */
+        angle = 0.25f + 2e-5f * (float)k;
+        s = jt_sample(&g_c.cal, t, angle, 0u);
         n = period(&s, out);
-        sum += g_c.sensed_torque_nm;
+        sum += g_c.sensed_torque_nm - g_c.seal_estimate_nm;
+        seal_max = fmaxf(seal_max, fabsf(g_c.seal_estimate_nm));
         for (i = 0; i < n; ++i) {
             FW_CHECK_EQ_INT(uvms_rx_accept(&mon, FW_BUS_CLAMPING_ARM, &out[i], &m),
                             UVMS_RX_ACCEPTED);
@@ -236,7 +240,7 @@ static void test_feedback_every_outer_period_and_heartbeat(void)
                 mean_sent = m.u.feedback.torque_nm;
                 FW_CHECK_NEAR(mean_sent, sum / 20.0f, 0.00125f + 1e-4f);
                 FW_CHECK_NEAR(m.u.feedback.angle_rad, g_c.angle_rad, 0.63e-5f);
-                FW_CHECK_NEAR(m.u.feedback.angle_rad, 0.25f, 1e-4f);
+                FW_CHECK_NEAR(m.u.feedback.angle_rad, angle, 1e-4f);
                 FW_CHECK(m.u.feedback.enabled);
                 FW_CHECK(!m.u.feedback.fault);
             } else if (m.kind == UVMS_MSG_JOINT_HEARTBEAT) {
@@ -252,11 +256,12 @@ static void test_feedback_every_outer_period_and_heartbeat(void)
     }
     FW_CHECK_EQ_INT(feedbacks, 100);
     FW_CHECK_EQ_INT(heartbeats, 2);
+    FW_CHECK(seal_max > 0.2f); /* the seal estimate is large enough to tell the two apart */
     /* A fault shows in both. */
     (void)joint_core_command_torque(&g_c, NAN);
     for (k = 0; k < 1000u; ++k) {
         size_t n, i;
-        s = jt_sample(&g_c.cal, 0.0f, 0.25f, 0u);
+        s = jt_sample(&g_c.cal, 0.0f, angle, 0u);
         n = period(&s, out);
         for (i = 0; i < n; ++i) {
             FW_CHECK_EQ_INT(uvms_rx_accept(&mon, FW_BUS_CLAMPING_ARM, &out[i], &m),

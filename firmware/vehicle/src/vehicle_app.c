@@ -26,7 +26,7 @@ void vehicle_config_default(vehicle_config *cfg)
     cfg->enable_refresh_periods = 50u;
     cfg->valve_iterations = 1u;
     cfg->first_valve_iterations = 8u;
-    cfg->observer_bandwidth = UVMSF_DEFAULT_OBSERVER_BANDWIDTH;
+    cfg->observer_bandwidth = UVMSF_FIRMWARE_OBSERVER_BANDWIDTH;
     cfg->observer_steps_per_period = 4u;
     {
         static const float friction[3] = UVMSF_DEFAULT_VALVE_FRICTION;
@@ -447,8 +447,8 @@ static void observer_reset(vehicle_app *app)
 }
 
 /* Open an evaluation at this period's configuration and joint rates, with the mean tau_r
- * applied since the last capture (the allocated thrusts' wrench and the joint torques sent, at
- * least one period of them) over dt = their number of periods (the momentum balance of
+ * applied since the last capture (the allocated thrusts' wrench and the modules' reported
+ * joint torques, at least one period of them) over dt = their number of periods (the momentum balance of
  * docs/observer.md over that interval); false when the kernel refuses the inputs. */
 static bool observer_capture(vehicle_app *app)
 {
@@ -499,6 +499,14 @@ static bool observe(vehicle_app *app)
         memset(app->r_unexplained, 0, sizeof app->r_unexplained);
         app->obs_running = true;
         return true;
+    }
+    /* The joint torques that acted over the last period: the modules' JointFeedback torque
+     * (sensed less their seal estimate), not the commands, whose torque-loop and seal errors
+     * the observer would take for a disturbance (docs/firmware_pil.md, "Observer inputs").
+     * A module whose feedback is missing this period counts with its last torque; for long
+     * the joint failsafe takes over. */
+    for (i = 0; i < VEHICLE_N_JOINTS; ++i) {
+        app->obs_tau_sum[VEHICLE_N_BODY + i] += app->joints[i].torque;
     }
     if (app->obs_step < 0 && !observer_capture(app)) {
         return false;
@@ -695,16 +703,13 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
     for (i = 0; i < VEHICLE_N_JOINTS; ++i) {
         out->telemetry.tau_r[VEHICLE_N_BODY + i] = out->joints[i].torque_nm;
     }
-    /* What acted over this period as far as the vehicle knows, the observer's next input: the
-     * body wrench the allocated thrusts give (not the demanded one: while a servo turns, the
-     * allocation withholds thrust, and the demanded wrench would read as a disturbance) and
-     * the joint torques sent. */
+    /* The body wrench that acts over this period, the observer's next input: the allocated
+     * thrusts' (not the demanded one: while a servo turns, the allocation withholds thrust,
+     * and the demanded wrench would read as a disturbance). The joint torques of this period
+     * come with the modules' next feedback (observe). */
     if (app->obs_running) {
         for (i = 0; i < VEHICLE_N_BODY; ++i) {
             app->obs_tau_sum[i] += out->telemetry.thrust_wrench[i];
-        }
-        for (i = VEHICLE_N_BODY; i < UVMS_N_R; ++i) {
-            app->obs_tau_sum[i] += out->telemetry.tau_r[i];
         }
         ++app->obs_periods;
     }

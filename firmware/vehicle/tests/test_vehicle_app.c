@@ -612,8 +612,8 @@ static void test_measured_disturbance_is_compensated(void)
 }
 
 /* One observer period as the firmware should run it, computed here from the documented inputs
- * (the configuration assembled this period, the joint rates received, the tau_r commanded over
- * the period before, the parameter file's bandwidth and friction): the app's estimate must be
+ * (the configuration assembled this period, the joint rates received, the tau_r of the period
+ * before: the allocated wrench and the joint torques the modules report now, the parameter file's bandwidth and friction): the app's estimate must be
  * exactly this (same kernel, same inputs). */
 static void observer_reference_dt(const float q_all[UVMS_N_ALL], const vehicle_inputs *in,
                                   const float tau_prev[UVMS_N_R],
@@ -632,7 +632,7 @@ static void observer_reference_dt(const float q_all[UVMS_N_ALL], const vehicle_i
     memcpy(oi.tau_r, tau_prev, sizeof oi.tau_r);
     memcpy(oi.observer_state, state, sizeof oi.observer_state);
     oi.dt = dt;
-    oi.observer_bandwidth = UVMSF_DEFAULT_OBSERVER_BANDWIDTH;
+    oi.observer_bandwidth = UVMSF_FIRMWARE_OBSERVER_BANDWIDTH;
     memcpy(oi.valve_friction, friction, sizeof oi.valve_friction);
     FW_CHECK_EQ_INT(uvmsf_disturbance_observer(&oi, &oo, &ow), UVMS_OK);
     memcpy(state, oo.observer_state_next, sizeof oo.observer_state_next);
@@ -663,15 +663,31 @@ static void setup_idle_observer(uint8_t steps)
     g_in.op.source_received = false;
 }
 
-/* The observer's tau_r of a period: the allocated thrusts' wrench and the joint torques sent. */
-static void observer_tau(const vehicle_outputs *o, float tau[UVMS_N_R])
+/* The observer's tau_r of a period: the allocated thrusts' wrench of the period's outputs and
+ * the joint torques of the JointFeedback that comes in the next period (observer_joints). */
+static void observer_wrench(const vehicle_outputs *o, float tau[UVMS_N_R])
 {
     int i;
     for (i = 0; i < VEHICLE_N_BODY; ++i) {
         tau[i] = o->telemetry.thrust_wrench[i];
     }
-    for (i = VEHICLE_N_BODY; i < UVMS_N_R; ++i) {
-        tau[i] = o->telemetry.tau_r[i];
+}
+
+static void observer_joints(const vehicle_inputs *in, float tau[UVMS_N_R])
+{
+    int i;
+    for (i = 0; i < VEHICLE_N_JOINTS; ++i) {
+        tau[VEHICLE_N_BODY + i] = in->joints[i].torque_nm;
+    }
+}
+
+/* Feedback torques that differ from the commands and change every period, so that the
+ * observer's joint input is seen to be the feedback's of the right period. */
+static void vary_feedback_torques(vehicle_inputs *in, int k)
+{
+    int i;
+    for (i = 0; i < VEHICLE_N_JOINTS; ++i) {
+        in->joints[i].torque_nm = 0.3f * (float)(i + 1) - 0.7f + 0.05f * (float)(k % 7);
     }
 }
 
@@ -695,7 +711,7 @@ static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
 {
     float state[VEHICLE_OBSERVER_STATE], f_ref[VEHICLE_N_BODY], tau_prev[UVMS_N_R];
     float first[VEHICLE_N_BODY];
-    const float a = 1.0f - expf(-UVMSF_DEFAULT_OBSERVER_BANDWIDTH / UVMSF_CONTROL_RATE_HZ);
+    const float a = 1.0f - expf(-UVMSF_FIRMWARE_OBSERVER_BANDWIDTH / UVMSF_CONTROL_RATE_HZ);
     int round, k, i;
     setup_idle_observer((uint8_t)UVMSF_DISTURBANCE_OBSERVER_N_STEPS);
     FW_CHECK_EQ_INT(g_out.disturbance_source, VEHICLE_DISTURBANCE_OBSERVER);
@@ -707,6 +723,7 @@ static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
     for (i = 0; i < UVMS_N_U; ++i) {
         g_in.joints[i].rate_rad_s = 0.05f * (float)(i + 1);
     }
+    vary_feedback_torques(&g_in, 0); /* held while ARMED: a constant residual */
     for (round = 0; round < 2; ++round) {
         vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out);
         FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_ARMED);
@@ -714,14 +731,15 @@ static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
         for (i = 0; i < UVMS_N_U; ++i) {
             state[i] = g_in.joints[i].rate_rad_s;
         }
-        observer_tau(&g_out, tau_prev);
+        observer_wrench(&g_out, tau_prev);
         for (i = 0; i < VEHICLE_N_BODY; ++i) {
             FW_CHECK(g_out.telemetry.f_d_hat[i] == 0.0f);
         }
         for (k = 1; k <= 40; ++k) {
             vehicle_app_period(&g_app, &g_in, &g_out);
+            observer_joints(&g_in, tau_prev);
             observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
-            observer_tau(&g_out, tau_prev);
+            observer_wrench(&g_out, tau_prev);
             FW_CHECK(same(g_out.telemetry.f_d_hat, f_ref, VEHICLE_N_BODY));
             if (k == 1) {
                 if (round == 0) {
@@ -750,14 +768,17 @@ static void test_observer_runs_on_the_firmware_inputs_and_resets_on_arm(void)
         }
     }
     vts_command(&g_app, &g_in, VEHICLE_CMD_START, &g_out);
+    observer_joints(&g_in, tau_prev);
     observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
-    observer_tau(&g_out, tau_prev);
+    observer_wrench(&g_out, tau_prev);
     FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
     for (k = 0; k < 100; ++k) {
         track();
+        vary_feedback_torques(&g_in, k);
         vehicle_app_period(&g_app, &g_in, &g_out);
+        observer_joints(&g_in, tau_prev);
         observer_reference(g_out.telemetry.q_all, &g_in, tau_prev, state, f_ref);
-        observer_tau(&g_out, tau_prev);
+        observer_wrench(&g_out, tau_prev);
         FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
         FW_CHECK(same(g_out.telemetry.f_d_hat, f_ref, VEHICLE_N_BODY));
         FW_CHECK(same(g_out.telemetry.f_d, f_ref, VEHICLE_N_BODY)); /* what was compensated */
@@ -786,7 +807,8 @@ static void test_observer_sliced_over_periods(void)
     for (i = 0; i < UVMS_N_U; ++i) {
         state[i] = g_in.joints[i].rate_rad_s;
     }
-    observer_tau(&g_out, tau_sum); /* the ARM period's (0) */
+    memset(tau_sum, 0, sizeof tau_sum);
+    observer_wrench(&g_out, tau_sum); /* the ARM period's (0) */
     n = 1;
     memset(f_now, 0, sizeof f_now);
     /* j = 0: the START period, which opens the first evaluation (over the ARM period) */
@@ -797,9 +819,13 @@ static void test_observer_sliced_over_periods(void)
             track();
             g_in.joints[0].rate_rad_s = 0.01f * (float)(k % 5); /* varying rates */
         }
+        vary_feedback_torques(&g_in, k);
         vehicle_app_period(&g_app, &g_in, &g_out);
         g_in.op.command = VEHICLE_CMD_NONE;
         FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_RUNNING);
+        for (i = 0; i < VEHICLE_N_JOINTS; ++i) { /* the feedback: the last period's torques */
+            tau_sum[VEHICLE_N_BODY + i] += g_in.joints[i].torque_nm;
+        }
         if (k % every == 0) { /* capture */
             for (i = 0; i < UVMS_N_R; ++i) {
                 tau_mean[i] = tau_sum[i] / (float)n;
@@ -815,8 +841,8 @@ static void test_observer_sliced_over_periods(void)
             memcpy(f_now, f_ref, sizeof f_now);
             ++updates;
         }
-        observer_tau(&g_out, tau_now);
-        for (i = 0; i < UVMS_N_R; ++i) {
+        observer_wrench(&g_out, tau_now);
+        for (i = 0; i < VEHICLE_N_BODY; ++i) {
             tau_sum[i] += tau_now[i];
         }
         ++n;
@@ -1078,7 +1104,7 @@ static void test_invalid_config_is_replaced_by_the_default(void)
     vehicle_config_default(&c);
     c.observer_bandwidth = 0.0f;
     FW_CHECK(!vehicle_app_init(&g_app, &c));
-    FW_CHECK(g_app.cfg.observer_bandwidth == UVMSF_DEFAULT_OBSERVER_BANDWIDTH);
+    FW_CHECK(g_app.cfg.observer_bandwidth == UVMSF_FIRMWARE_OBSERVER_BANDWIDTH);
     vehicle_config_default(&c);
     c.observer_steps_per_period = 0u;
     FW_CHECK(!vehicle_app_init(&g_app, &c));

@@ -62,7 +62,7 @@ typedef struct joint_node {
     uvms_bus_rx rx;
     uvms_bus_tx tx;
     uint32_t phase;            /**< torque-loop periods since the last feedback frame */
-    float torque_sum;          /**< sensed torque summed over the outer period */
+    float torque_sum;          /**< output torque (sensed - seal estimate) summed over the outer period */
     uint32_t torque_samples;
     bool saturated_in_period;
     bool timeout_resynced;     /**< the command's sequence reference was dropped on timeout */

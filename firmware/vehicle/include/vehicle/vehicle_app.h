@@ -122,7 +122,7 @@ typedef struct vehicle_config {
     uint16_t enable_refresh_periods; /**< a disable request is repeated this often */
     uint8_t valve_iterations;        /**< Gauss-Newton steps per period for q_v */
     uint8_t first_valve_iterations;  /**< steps after vehicle_valve_search (no last q_v) */
-    float observer_bandwidth;        /**< observer bandwidth K (1/s): UVMSF_DEFAULT_OBSERVER_BANDWIDTH */
+    float observer_bandwidth;        /**< observer bandwidth K (1/s): UVMSF_FIRMWARE_OBSERVER_BANDWIDTH */
     float valve_friction[3];         /**< valve friction the observer assumes: UVMSF_DEFAULT_VALVE_FRICTION */
     /** observer kernel steps per period (1..UVMSF_DISTURBANCE_OBSERVER_N_STEPS): one estimate
      *  every ceil(N_STEPS / this) periods */
