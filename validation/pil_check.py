@@ -64,20 +64,20 @@ TOLERANCES = {
     "disturbance+measured/vehicle-only": {"valve_angle": 6e-3, "joint_torque": 1.2,
                                           "wrench_planar": 25.0, "wrench_out_of_plane": 20.0},
     # observer (the firmware's, sliced, at [observer] firmware_bandwidth 5 1/s on the modules'
-    # JointFeedback torques; the reference's observer at the same bandwidth): valve 9.7e-3
-    # (30 s), joints 0.563 (W1, 0.20 s), planar 1.67 (N, 0.15 s), Z K M 6.31 (0.32 s). Wider
-    # than the measured case's valve bound: the firmware's estimate is off by 8 % of |f_d| on
-    # average after 2 s (the modules' seal-estimate error and encoder rates, up to 46 % once
-    # the joints come to rest after 25 s), the Python observer's by < 2e-3 (docs/firmware_pil.md).
-    "disturbance+observer": {"valve_angle": 2e-2, "joint_torque": 1.2, "wrench_planar": 3.0,
+    # JointFeedback torques, held from the end of the turn; the reference's observer at the
+    # same bandwidth, not held): valve 2.7e-3 (26.3 s), joints 0.563 (W1, 0.20 s), planar 1.67
+    # (N, 0.15 s), Z K M 6.31 (0.32 s): the onset, before either estimate is there. The
+    # firmware's estimate is within 9.9 % of |f_d| after 2 s, the Python observer's within
+    # 7e-5 (docs/firmware_pil.md, "Observer inputs").
+    "disturbance+observer": {"valve_angle": 6e-3, "joint_torque": 1.2, "wrench_planar": 3.0,
                              "wrench_out_of_plane": 12.0},
-    # vehicle-only: the estimate's error is all thrust: planar 7.49 (X, 29.9 s), valve 9.45e-3,
+    # vehicle-only: the compensation is all thrust: planar 7.06 (Y, 0.20 s), valve 2.4e-3,
     # joints 0.544, Z K M 2.88.
-    "disturbance+observer/vehicle-only": {"valve_angle": 2e-2, "joint_torque": 1.2,
+    "disturbance+observer/vehicle-only": {"valve_angle": 6e-3, "joint_torque": 1.2,
                                           "wrench_planar": 14.0, "wrench_out_of_plane": 12.0},
-    # non-cooperative (no thrust): valve 9.5e-3, joints 0.749 (C2, 2.29 s: the arms' swing
+    # non-cooperative (no thrust): valve 3.3e-3, joints 0.749 (C2, 2.29 s: the arms' swing
     # after the 20 N step, as without compensation).
-    "disturbance+observer/non-cooperative": {"valve_angle": 2e-2, "joint_torque": 1.5,
+    "disturbance+observer/non-cooperative": {"valve_angle": 6e-3, "joint_torque": 1.5,
                                              "wrench_planar": 3.0, "wrench_out_of_plane": 12.0},
 }
 

@@ -32,6 +32,7 @@ void vehicle_config_default(vehicle_config *cfg)
         static const float friction[3] = UVMSF_DEFAULT_VALVE_FRICTION;
         memcpy(cfg->valve_friction, friction, sizeof cfg->valve_friction);
     }
+    cfg->observer_hold_speed = 10.0f * cfg->valve_friction[2];
 }
 
 static bool config_valid(const vehicle_config *c)
@@ -45,7 +46,8 @@ static bool config_valid(const vehicle_config *c)
            c->observer_bandwidth > 0.0f && isfinite(c->valve_friction[0]) &&
            c->valve_friction[0] >= 0.0f && isfinite(c->valve_friction[1]) &&
            c->valve_friction[1] >= 0.0f && isfinite(c->valve_friction[2]) &&
-           c->valve_friction[2] > 0.0f && c->observer_steps_per_period > 0u &&
+           c->valve_friction[2] > 0.0f && isfinite(c->observer_hold_speed) &&
+           c->observer_hold_speed >= 0.0f && c->observer_steps_per_period > 0u &&
            c->observer_steps_per_period <= UVMSF_DISTURBANCE_OBSERVER_N_STEPS;
 }
 
@@ -441,6 +443,8 @@ static bool all_zero(const float *v, int n)
 static void observer_reset(vehicle_app *app)
 {
     app->obs_running = false;
+    app->obs_turning = false;
+    app->obs_held = false;
     app->obs_step = -1;
     memset(app->f_d_hat, 0, sizeof app->f_d_hat);
     memset(app->r_unexplained, 0, sizeof app->r_unexplained);
@@ -498,6 +502,11 @@ static bool observe(vehicle_app *app)
         memset(app->f_d_hat, 0, sizeof app->f_d_hat);
         memset(app->r_unexplained, 0, sizeof app->r_unexplained);
         app->obs_running = true;
+        app->obs_turning = false;
+        app->obs_held = false;
+        return true;
+    }
+    if (app->obs_held) {
         return true;
     }
     /* The joint torques that acted over the last period: the modules' JointFeedback torque
@@ -569,6 +578,18 @@ static bool control(vehicle_app *app, vehicle_outputs *out, uint16_t *flags)
     memcpy(out->telemetry.q_u_dot_d, co.q_u_dot_d, sizeof out->telemetry.q_u_dot_d);
     out->telemetry.t = app->t;
     if (app->state == VEHICLE_STATE_RUNNING) {
+        /* At the end of the turn the valve comes to rest, where its friction can take any
+         * value within +-Tc that the momentum residual cannot tell from the disturbance, and
+         * the encoder rates' noise flips the model's smooth Coulomb term: the estimate is held
+         * from when the desired valve speed falls below observer_hold_speed after it has been
+         * above it (docs/firmware_pil.md, "Observer inputs"). */
+        float valve_speed = fabsf(co.q_all_d_next[UVMS_IDX_VALVE] -
+                                  app->q_all_d[UVMS_IDX_VALVE]) / app->cfg.dt;
+        if (valve_speed >= app->cfg.observer_hold_speed) {
+            app->obs_turning = true;
+        } else if (app->obs_turning) {
+            app->obs_held = true;
+        }
         memcpy(app->q_all_d, co.q_all_d_next, sizeof app->q_all_d);
         ++app->task_period;
         /* t from the period count: summing dt in float would drift by ~1e-4 s over 30 s. */
@@ -577,6 +598,7 @@ static bool control(vehicle_app *app, vehicle_outputs *out, uint16_t *flags)
             app->moved = true;
         } else if (app->moved) {
             app->state = VEHICLE_STATE_DONE;
+            app->obs_held = true;
         }
     }
     return true;

@@ -853,6 +853,73 @@ static void test_observer_sliced_over_periods(void)
     FW_CHECK(fabsf(f_now[0]) > 1e-3f || fabsf(f_now[1]) > 1e-3f);
 }
 
+/* The estimate is held at the end of the turn: it changes while the desired valve speed is
+ * above observer_hold_speed (or before the valve has been that fast: the start of the turn),
+ * and from the period after the speed falls below it on the way to rest it stays exactly as
+ * it was, through DONE; the next ARM runs it again. */
+static void test_observer_estimate_held_at_the_end_of_the_turn(void)
+{
+    const float ramp_time = 3.0f; /* params/default.toml task.ramp_time */
+    const float dt = 0.01f;
+    const int n = (int)((ramp_time + UVMSF_VALVE_TURN / UVMSF_PEAK_SPEED) / dt) + 50;
+    float held[VEHICLE_N_BODY], last_valve_d = 0.0f;
+    bool fast = false, slow_again = false;
+    int k, i, changes_before = 0, changes_after = 0, held_periods = 0;
+    vehicle_config cfg;
+    (void)vts_closed_configuration(g_q0);
+    vehicle_config_default(&cfg);
+    cfg.dt = dt;
+    cfg.observer_steps_per_period = (uint8_t)UVMSF_DISTURBANCE_OBSERVER_N_STEPS;
+    FW_CHECK(cfg.observer_hold_speed > 0.0f && cfg.observer_hold_speed < UVMSF_PEAK_SPEED);
+    FW_CHECK(vehicle_app_init(&g_app, &cfg));
+    vts_healthy_inputs(g_q0, &g_in);
+    vts_run(&g_app, &g_in, 3, &g_out);
+    g_in.op.source_received = true;
+    g_in.op.disturbance_source = VEHICLE_DISTURBANCE_OBSERVER;
+    vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out);
+    g_in.op.source_received = false;
+    vts_command(&g_app, &g_in, VEHICLE_CMD_START, &g_out);
+    last_valve_d = g_app.q_all_d[UVMS_IDX_VALVE];
+    memcpy(held, g_out.telemetry.f_d_hat, sizeof held);
+    for (k = 0; k < n + 100; ++k) {
+        float speed;
+        track();
+        vary_feedback_torques(&g_in, k); /* a residual that changes every period */
+        vehicle_app_period(&g_app, &g_in, &g_out);
+        FW_CHECK(g_out.state == VEHICLE_STATE_RUNNING || g_out.state == VEHICLE_STATE_DONE);
+        if (slow_again) { /* the speed fell below the hold speed last period or before */
+            changes_after += !same(g_out.telemetry.f_d_hat, held, VEHICLE_N_BODY);
+            ++held_periods;
+        } else {
+            changes_before += !same(g_out.telemetry.f_d_hat, held, VEHICLE_N_BODY);
+        }
+        memcpy(held, g_out.telemetry.f_d_hat, sizeof held);
+        speed = fabsf(g_app.q_all_d[UVMS_IDX_VALVE] - last_valve_d) / dt;
+        last_valve_d = g_app.q_all_d[UVMS_IDX_VALVE];
+        fast = fast || speed >= cfg.observer_hold_speed;
+        slow_again = slow_again || (fast && speed < cfg.observer_hold_speed) ||
+                     g_out.state == VEHICLE_STATE_DONE;
+    }
+    FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_DONE);
+    FW_CHECK(fast && slow_again);
+    FW_CHECK(changes_before > n / 2);
+    FW_CHECK(held_periods > 100);
+    FW_CHECK_EQ_INT(changes_after, 0);
+    for (i = 0; i < 2; ++i) {
+        FW_CHECK(fabsf(held[i]) > 1e-3f); /* an estimate, not the reset's 0 */
+    }
+    /* DISARM and ARM: it runs again. */
+    vts_command(&g_app, &g_in, VEHICLE_CMD_DISARM, &g_out);
+    vts_run(&g_app, &g_in, g_app.cfg.fault_ramp_periods + 2, &g_out);
+    vts_command(&g_app, &g_in, VEHICLE_CMD_ARM, &g_out);
+    FW_CHECK_EQ_INT(g_out.state, VEHICLE_STATE_ARMED);
+    vehicle_app_period(&g_app, &g_in, &g_out);
+    vary_feedback_torques(&g_in, 3);
+    memcpy(held, g_out.telemetry.f_d_hat, sizeof held);
+    vehicle_app_period(&g_app, &g_in, &g_out);
+    FW_CHECK(!same(g_out.telemetry.f_d_hat, held, VEHICLE_N_BODY));
+}
+
 /* The compensation uses the estimate: the same period with the estimate zeroed gives another
  * command (vehicle-only mode: the wrench moves by exactly -f_d_hat). */
 static void test_observer_estimate_is_compensated(void)
@@ -1142,6 +1209,7 @@ static const fw_test_case k_tests[] = {
     FW_TEST(test_measured_disturbance_is_compensated),
     FW_TEST(test_observer_runs_on_the_firmware_inputs_and_resets_on_arm),
     FW_TEST(test_observer_sliced_over_periods),
+    FW_TEST(test_observer_estimate_held_at_the_end_of_the_turn),
     FW_TEST(test_observer_estimate_is_compensated),
     FW_TEST(test_observer_failure_is_a_kernel_fault),
     FW_TEST(test_running_drives_the_thrusters_with_the_wrench),

@@ -124,6 +124,9 @@ typedef struct vehicle_config {
     uint8_t first_valve_iterations;  /**< steps after vehicle_valve_search (no last q_v) */
     float observer_bandwidth;        /**< observer bandwidth K (1/s): UVMSF_FIRMWARE_OBSERVER_BANDWIDTH */
     float valve_friction[3];         /**< valve friction the observer assumes: UVMSF_DEFAULT_VALVE_FRICTION */
+    /** desired valve speed (rad/s) below which, once the turn has been faster, the observer's
+     *  estimate is held until the next reset: 10 x the friction's smoothing speed */
+    float observer_hold_speed;
     /** observer kernel steps per period (1..UVMSF_DISTURBANCE_OBSERVER_N_STEPS): one estimate
      *  every ceil(N_STEPS / this) periods */
     uint8_t observer_steps_per_period;
@@ -250,6 +253,8 @@ typedef struct vehicle_app {
     float f_d_measured[VEHICLE_N_BODY];
     /* disturbance observer (source VEHICLE_DISTURBANCE_OBSERVER), sliced over periods */
     bool obs_running;                       /**< it ran last period: state and sums are valid */
+    bool obs_turning;                       /**< the desired valve speed passed the hold speed */
+    bool obs_held;                          /**< the turn is ending or done: estimate held */
     float obs_state[VEHICLE_OBSERVER_STATE]; /**< the kernel's observer_state */
     float obs_tau_sum[UVMS_N_R];            /**< tau_r commanded since the last capture, summed */
     uint16_t obs_periods;                   /**< periods since the last capture */
