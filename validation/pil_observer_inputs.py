@@ -62,15 +62,29 @@ def image_rates(model: UVMSModel, run: PilRun) -> np.ndarray:
     return np.vstack([fb[:1], fb[:-1]])
 
 
+def hold_index(model: UVMSModel, run: PilRun) -> int:
+    """The first period whose estimate the firmware holds (firmware/README.md): the desired
+    valve speed has been at or above 10 friction widths and falls below them again; the
+    run's length when it never does."""
+    r = run.result
+    thr = 10.0 * float(nominal_friction(model.params)[2])
+    speed = np.abs(np.diff(r.q_v_d)) * model.params.controller.rate_hz
+    fast = np.flatnonzero(speed >= thr)
+    if fast.size == 0:
+        return r.t.size
+    slow = np.flatnonzero(speed[fast[0]:] < thr)
+    return r.t.size if slow.size == 0 else int(fast[0] + slow[0] + 2)
+
+
 def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: np.ndarray,
                       bandwidth: float | None = None, every: int = 1,
-                      rates: np.ndarray | None = None) -> np.ndarray:
+                      rates: np.ndarray | None = None, hold: int | None = None) -> np.ndarray:
     """f_hat (N, 6) of the Python observer on the run's trajectory with ``joints``
     (``bandwidth`` 1/s, default the parameter file's ``bandwidth``). ``every`` > 1 is the
     firmware's sliced schedule (firmware/README.md): one evaluation every ``every`` periods
     with the mean efforts since the last one over dt = that many periods, its estimate used
     from ``every`` - 1 periods later. ``rates``: q_u_dot (N, n_w) instead of the plant's
-    (``image_rates``)."""
+    (``image_rates``). ``hold``: the estimate is held from this period on (``hold_index``)."""
     r = run.result
     qd = r.q_u_dot if rates is None else rates
     obs = loop.observer
@@ -89,7 +103,7 @@ def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: n
             y = np.asarray(obs(r.q_all[k], qd[k], tau, state, (k - last) * dt, bw,
                                friction)).ravel()
             state, pending, ready, last = y[:ns], y[ns:ns + 6], k + every - 1, k
-        if k >= ready:
+        if k >= ready and (hold is None or k < hold):
             f_hat = pending
         est[k] = f_hat
     return est
@@ -103,7 +117,8 @@ def relative_error(run: PilRun, f_hat: np.ndarray) -> np.ndarray:
 def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
                  settled_after: float = SETTLED, bandwidth: float | None = None,
                  inputs: tuple[str, ...] = INPUTS, until: float = float("inf"),
-                 every: int = 1, rates: np.ndarray | None = None) -> list[InputError]:
+                 every: int = 1, rates: np.ndarray | None = None,
+                 hold: int | None = None) -> list[InputError]:
     """The estimate error with each of ``inputs``, over ``settled_after`` <= t < ``until``."""
     settled = (run.result.t >= settled_after) & (run.result.t < until)
     delivered = run.result.tau_r[:, 6:]
@@ -111,7 +126,7 @@ def input_errors(model: UVMSModel, loop: ClosedLoop, run: PilRun,
     for name, joints in joint_inputs(run).items():
         if name not in inputs:
             continue
-        est = observer_estimate(model, loop, run, joints, bandwidth, every, rates)
+        est = observer_estimate(model, loop, run, joints, bandwidth, every, rates, hold)
         e = relative_error(run, est)[settled]
         rms = float(np.sqrt(np.mean((joints - delivered) ** 2)))
         out.append(InputError(name, float(e.mean()), float(e.max()), rms))
@@ -146,10 +161,13 @@ def main(argv: list[str] | None = None) -> int:
     fb = image_rates(model, run)
     rms = float(np.sqrt(np.mean((fb - run.result.q_u_dot) ** 2)))
     print(f"  JointFeedback rates - plant rates: rms {rms:.2e} rad/s")
+    hold = hold_index(model, run)
+    print(f"  sliced as the firmware: held from t = {run.result.t[min(hold, t.size - 1)]:.3f} s")
     for bw in dict.fromkeys([obs.firmware_bandwidth, obs.bandwidth, *args.bandwidths]):
         for rates, what in ((None, "plant rates"), (fb, "JointFeedback rates")):
             for e in input_errors(model, loop, run, bandwidth=bw, until=args.until, every=7,
-                                  inputs=("delivered", "reported", "commanded"), rates=rates):
+                                  inputs=("delivered", "reported", "commanded"), rates=rates,
+                                  hold=hold):
                 print(f"  sliced, {bw:g} 1/s, {what:19s}, {e.name:9s}: mean {e.mean:.4f} "
                       f"max {e.max:.4f}")
     return 0
