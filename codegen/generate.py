@@ -414,6 +414,8 @@ def render(model: UVMSModel, kernels: list[Kernel], skipped: dict[str, str] | No
                 "kernel.c.j2").render(**ctx, **kctx)
         files[f"{p.name}/{p.prefix}.h"] = env.get_template("umbrella.h.j2").render(
             **{**ctx, "kernels": here})
+        if p.sincos:  # the kernels' shared sincos (codegen/emitter.py sincos_pairs)
+            files[f"{p.name}/{p.prefix}_math.h"] = env.get_template("math.h.j2").render(**ctx)
     from .joint import joint_files
 
     files.update(joint_files(env, common, params, names))

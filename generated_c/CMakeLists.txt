@@ -114,6 +114,7 @@ install(FILES
     float/uvmsf_constraint_jacobian.h
     float/uvmsf_cooperative_controller.h
     float/uvmsf_disturbance_observer.h
+    float/uvmsf_math.h
     float/uvmsf_n_hat.h
     float/uvmsf_params.h
     float/uvmsf_thrusters.h

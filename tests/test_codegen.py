@@ -181,10 +181,11 @@ def test_banner_in_every_file(tree, model):
     files = sorted(p for p in tree.rglob("*") if p.is_file())
     # 5 shared files (README, manifest, CMakeLists.txt, status and model headers); joint/: the
     # calibration and plant headers; 3 of the bus protocol (tests/test_protocol.py);
-    # float/uvmsf_thrusters.h (the firmware's thruster allocation constants); per precision
-    # its umbrella and params headers and a .h/.c per kernel.
-    assert len(files) == 5 + 2 + 3 + 1 + sum(2 + 2 * sum(p in k.precisions for k in KERNELS)
-                                             for p in ("double", "float"))
+    # float/uvmsf_thrusters.h (the firmware's thruster allocation constants) and
+    # float/uvmsf_math.h (the kernels' shared sincos); per precision its umbrella and params
+    # headers and a .h/.c per kernel.
+    assert len(files) == 5 + 2 + 3 + 1 + 1 + sum(2 + 2 * sum(p in k.precisions for k in KERNELS)
+                                                 for p in ("double", "float"))
     for f in files:
         first = f.read_text().splitlines()[0]
         if f.suffix == ".json":

@@ -1,7 +1,7 @@
-"""The float backend's generated ``uvmsf_sincos`` (codegen/templates/kernel.c.j2) against numpy's
-double sin and cos: the helper is taken from a committed generated file, compiled on the host
-and evaluated on
-random arguments over its whole reduced range, on the floats next to multiples of pi/2 (where
+"""The float backend's generated ``uvmsf_sincos`` (codegen/templates/math.h.j2, one definition
+in generated_c/float/uvmsf_math.h for every kernel) against numpy's double sin and cos: the
+helper is taken from the committed header, compiled on the host and evaluated on random
+arguments over its whole reduced range, on the floats next to multiples of pi/2 (where
 the reduction cancels) and on the arguments it hands to libm.
 
 Tolerance: 2 ulp of the exact value rounded to float, except where |sin| or |cos| is below
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-SOURCE = REPO / "generated_c" / "float" / "uvmsf_trajectory_step.c"
+SOURCE = REPO / "generated_c" / "float" / "uvmsf_math.h"
 LIMIT = np.float32(8192.0)  # |x| above: libm
 
 PROGRAM = r"""
@@ -48,6 +48,18 @@ def helper_source() -> str:
     m = re.search(r"^static inline void uvmsf_sincos\(.*?^}\n", text, re.S | re.M)
     assert m, f"{SOURCE.name} has no uvmsf_sincos"
     return m.group(0)
+
+
+def test_one_definition_for_every_kernel():
+    """The kernels that pair sin and cos include the header; none defines its own copy."""
+    users = []
+    for c in sorted(SOURCE.parent.glob("*.c")):
+        text = c.read_text()
+        assert "static inline void uvmsf_sincos" not in text, c.name
+        if "uvmsf_sincos(" in text:
+            assert '#include "uvmsf_math.h"' in text, c.name
+            users.append(c.name)
+    assert len(users) >= 5, users
 
 
 def arguments() -> np.ndarray:
