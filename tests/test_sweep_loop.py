@@ -136,3 +136,54 @@ def test_compiled_loop_with_changed_parameters_and_disturbance(nominal, compiled
     other = compiled.run(theta_values(nominal.params), "vehicle-compensation", f, f,
                          nominal_friction(changed), kp, kd, changed.weights)
     assert np.max(np.abs(other.tau - ref.tau_r)) > 1e-3
+
+
+def scaled_params() -> object:
+    """Dynamic parameters moved the way a study's scale factors move them: every entry that
+    is 0 in the file (products of inertia, CG and CB off the axes, ...) stays 0."""
+    raw = copy.deepcopy(tomllib.loads((ROOT / "params/default.toml").read_text()))
+    v = raw["vehicle"]
+    v["mass"] = 33.0
+    v["inertia"] = (1.2 * np.array(v["inertia"])).tolist()
+    v["added_mass"] = (1.3 * np.array(v["added_mass"])).tolist()
+    v["linear_damping"] = (0.7 * np.array(v["linear_damping"])).tolist()
+    v["quadratic_damping"] = (1.5 * np.array(v["quadratic_damping"])).tolist()
+    v["center_of_buoyancy"][2] = -0.03
+    for j in raw["arms"]["working"]["joints"] + raw["arms"]["clamping"]["joints"]:
+        j["link_mass"] *= 1.1
+        j["link_displaced_volume"] *= 0.98
+    raw["arms"]["working"]["joints"][2]["link_drag_coefficient"] = 1.5
+    raw["valve"]["viscous_friction"] = 3.0
+    return parse_params(raw, "scaled")
+
+
+def test_loop_with_the_files_zeros_compiled_in(nominal, tmp_path, monkeypatch):
+    """The study's loop compiles the theta entries that are 0 in the file as 0 (and merges
+    common subexpressions): against the Python loop of the nominal model and of a model built
+    from a file with scaled dynamics, at the same tolerances; a theta that is not 0 there
+    (a CG off the axis) is refused, not run on wrong dynamics."""
+    monkeypatch.setenv("UVMS_CACHE_DIR", str(tmp_path))
+    zeros = np.flatnonzero(theta_values(nominal.params) == 0)
+    assert len(zeros) > 50  # products of inertia, first moments off the axes, ...
+    loop = StudyLoop.build(nominal, duration=DURATION, zeros=zeros)
+    scaled = scaled_params()
+    ref_model = build_model(scaled)
+    assert ClosedLoop(ref_model).substeps == loop.substeps
+    assert loop.accepts(theta_values(scaled))
+    ref = ClosedLoop(ref_model).run(ClosedLoopCase("c", mode="cooperative",
+                                                   duration=DURATION))
+    run = loop.run(theta_values(scaled), "cooperative", np.zeros(6), np.zeros(6),
+                   nominal_friction(scaled), scaled.controller.kp, scaled.controller.kd,
+                   scaled.weights)
+    _compare(run, ref)
+    p = nominal.params
+    ref = ClosedLoop(nominal).run(ClosedLoopCase("nc", mode="non-cooperative",
+                                                 duration=DURATION))
+    run = loop.run(theta_values(p), "non-cooperative", np.zeros(6), np.zeros(6),
+                   nominal_friction(p), p.controller.kp, p.controller.kd, p.weights)
+    _compare(run, ref)
+    changed = theta_values(changed_params())  # CG, products of inertia: not 0
+    assert not loop.accepts(changed)
+    with pytest.raises(ValueError, match="not 0 where this loop has compiled it as 0"):
+        loop.run(changed, "cooperative", np.zeros(6), np.zeros(6), nominal_friction(p),
+                 p.controller.kp, p.controller.kd, p.weights)

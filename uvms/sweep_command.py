@@ -69,7 +69,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             "modes": list(study.modes), "samples": study.samples, "seed": study.seed,
             "params": str(study.params_path), "runs": len(run.rows),
             "invalid_rows": invalid, "seconds": round(run.seconds, 2),
-            "setup_seconds": round(run.setup_seconds, 2), "workers": run.workers,
+            "setup_seconds": round(run.setup_seconds, 2),
+            "compute_seconds": round(run.compute_seconds, 2),
+            "task_cpu_seconds": round(run.task_cpu_seconds, 2), "workers": run.workers,
             "tasks": run.tasks, "duplicate_rows_discarded": run.duplicates,
             "uncertain": [{"field": u.field, "distribution": u.distribution, **u.args,
                            "scale": u.scale, "evaluation": u.kind} for u in study.uncertain]}

@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from modeling.assembly import (
@@ -62,6 +63,7 @@ class StudySpec:
     n: int
     substeps: int
     key: str  # identifies the spec in a worker's cache
+    zeros: tuple[int, ...] = ()  # theta entries 0 in the nominal file, compiled as 0 in source
 
 
 @dataclass
@@ -71,27 +73,49 @@ class Context:
     path: TaskPath
     plant: ParametricPlant
     names: list[str]
-    loops: dict[int, StudyLoop] = field(default_factory=dict)
+    loops: dict[tuple[int, bool], StudyLoop] = field(default_factory=dict)
+    _j_f: dict[bytes, np.ndarray] = field(default_factory=dict)
+    _path_m_hat: ca.Function | None = None
 
-    def loop(self, substeps: int) -> StudyLoop:
-        """The loop for ``substeps``: built, compiled and its source kept in the cache by the
-        study's key on first use (any worker), then loaded from there (no rebuild)."""
-        if substeps not in self.loops:
+    @property
+    def path_m_hat(self) -> ca.Function:
+        """M_hat(q, theta) mapped over the task path's points (columns of q)."""
+        if self._path_m_hat is None:
+            self._path_m_hat = self.plant.M_hat.map(len(self.path.q_all))
+        return self._path_m_hat
+
+    def j_f(self, q: np.ndarray) -> np.ndarray:
+        """The nominal model's J_f at q (geometry only), kept per point."""
+        key = q.tobytes()
+        if key not in self._j_f:
+            self._j_f[key] = np.asarray(self.model.eval("J_f", q))
+        return self._j_f[key].copy()
+
+    def loop(self, substeps: int, theta: np.ndarray) -> StudyLoop:
+        """The loop for ``substeps`` and ``theta``: the study's loop (the nominal file's zero
+        theta entries compiled as 0) when theta is 0 there too, else the general one. Built,
+        compiled and its source kept in the cache by the study's key on first use (any
+        worker), then loaded from there (no rebuild)."""
+        zeros = self.spec.zeros
+        special = not np.any(np.asarray(theta, float)[list(zeros)]) if zeros else True
+        key = (substeps, special)
+        if key not in self.loops:
             from codegen.sweep_build import cache_dir
 
-            kept = cache_dir() / f"source_{self.spec.key}_{substeps}.c"
+            z = zeros if special else ()
+            kept = cache_dir() / f"source_{self.spec.key}_{substeps}_{'z' if special else 'g'}.c"
             if kept.is_file():
                 loop = StudyLoop.from_source(self.model, kept.read_text(), self.spec.n,
-                                             substeps)
+                                             substeps, z)
             else:
-                loop = StudyLoop.build(self.model, substeps, self.spec.study.duration)
+                loop = StudyLoop.build(self.model, substeps, self.spec.study.duration, zeros=z)
                 assert loop.source is not None
                 kept.parent.mkdir(parents=True, exist_ok=True)
                 tmp = kept.with_name(f"{kept.name}.{os.getpid()}.tmp")
                 tmp.write_text(loop.source)
                 os.replace(tmp, kept)  # whole or absent for the other workers
-            self.loops[substeps] = loop
-        return self.loops[substeps]
+            self.loops[key] = loop
+        return self.loops[key]
 
 
 # Per worker process: the contexts of the studies it has seen (model, loop library).
@@ -105,8 +129,8 @@ def context(spec: StudySpec) -> Context:
         model = build_model(params, check=False)  # the client has checked it
         ctx = Context(spec=spec, model=model, path=task_path(model),
                       plant=build_parametric_plant(params), names=actuator_names(model))
-        ctx.loops[spec.substeps] = StudyLoop.from_source(model, spec.source, spec.n,
-                                                         spec.substeps)
+        ctx.loops[(spec.substeps, True)] = StudyLoop.from_source(model, spec.source, spec.n,
+                                                                 spec.substeps, spec.zeros)
         _CONTEXTS.clear()  # one study at a time per worker
         _CONTEXTS[spec.key] = ctx
     return ctx
@@ -114,19 +138,37 @@ def context(spec: StudySpec) -> Context:
 
 class SampleModel:
     """The nominal model's kinematics with a sample's dynamics (parametric plant at theta):
-    what modeling.assembly's checks and modeling.plant.plant_substeps read of a model."""
+    what modeling.assembly's checks and modeling.plant.plant_substeps read of a model.
+
+    The checks read M_hat at the task path's points several times (check_finite_model,
+    check_sampled_loop, plant_substeps twice) and J_f there: M_hat is evaluated once for the
+    whole path (one mapped call, the same operations per point) and kept; J_f depends on the
+    geometry only and is kept in the context."""
 
     def __init__(self, ctx: Context, params: UVMSParams, theta: np.ndarray) -> None:
         self.ctx, self.params, self.theta = ctx, params, theta
         self.layout = ctx.model.layout
+        self._m_hat: dict[bytes, np.ndarray] | None = None
+
+    def _path_m_hat(self) -> dict[bytes, np.ndarray]:
+        if self._m_hat is None:
+            qs = self.ctx.path.q_all
+            out = np.array(self.ctx.path_m_hat(qs.T, self.theta))  # (n_w, n_w * points)
+            n = out.shape[0]
+            self._m_hat = {q.tobytes(): out[:, k * n:(k + 1) * n] for k, q in enumerate(qs)}
+        return self._m_hat
 
     def eval(self, name: str, *args: object) -> Any:
         pp = self.ctx.plant
         if name == "M_hat":
-            return np.array(pp.M_hat(args[0], self.theta))
+            q = np.asarray(args[0], float)
+            kept = self._path_m_hat().get(q.tobytes())
+            return kept.copy() if kept is not None else np.array(pp.M_hat(q, self.theta))
         if name == "constrained_forward_dynamics":
             out = pp.forward(*args, self.theta)
             return tuple(np.array(o).ravel() for o in out)
+        if name == "J_f":
+            return self.ctx.j_f(np.asarray(args[0], float))
         return self.ctx.model.eval(name, *args)
 
 
@@ -190,7 +232,8 @@ def evaluate(spec: StudySpec, job: Job) -> list[dict[str, Any]]:
             model = build_model(params)  # every geometry check of the model
             # Compiled for this sample alone (build ~5 s + gcc ~6 s, then 0.35 s per mode)
             # beats CasADi's virtual machine (~10 s per 30 s run); not kept in the cache.
-            loop = StudyLoop.build(model, duration=study.duration, keep=False)
+            loop = StudyLoop.build(model, duration=study.duration, keep=False,
+                                   zeros=np.flatnonzero(theta == 0))
             names = actuator_names(model)
         else:
             evaluation = "compiled"
@@ -198,7 +241,7 @@ def evaluate(spec: StudySpec, job: Job) -> list[dict[str, Any]]:
             check_finite_model(sm, ctx.path)  # type: ignore[arg-type]
             check_sampled_loop(sm, ctx.path)  # type: ignore[arg-type]
             loop = ctx.loop(plant_substeps(sm, params.controller.rate_hz,  # type: ignore[arg-type]
-                                           ctx.path))
+                                           ctx.path), theta)
             names = ctx.names
     except ParameterError as exc:
         return _rows(job, study, "; ".join(exc.problems), "none", None, None)
@@ -215,10 +258,12 @@ def evaluate(spec: StudySpec, job: Job) -> list[dict[str, Any]]:
     return _rows(job, study, "", evaluation, loop.substeps, per_case)
 
 
-def evaluate_chunk(spec: StudySpec, jobs: list[Job]) -> tuple[list[dict[str, Any]], float]:
-    """Rows of several jobs and the seconds they took (a Dask task)."""
-    t0 = time.perf_counter()
+def evaluate_chunk(spec: StudySpec, jobs: list[Job]) -> tuple[list[dict[str, Any]], float,
+                                                              float]:
+    """Rows of several jobs, the wall seconds and the CPU seconds of this process they took
+    (a Dask task; the CPU time is the benchmark's per-run figure, robust to other load)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     rows: list[dict[str, Any]] = []
     for job in jobs:
         rows += evaluate(spec, job)
-    return rows, time.perf_counter() - t0
+    return rows, time.perf_counter() - t0, time.process_time() - c0

@@ -17,7 +17,10 @@ residual[k] is max |g| before the projection at tick k, projected[k] after it (0
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -32,8 +35,30 @@ from modeling.plant import plant_substeps
 NEWTON_ITERATIONS = 3  # the drift of one period (<= 4e-14) needs at most one
 
 
-def _plant_step(pp: ParametricPlant, substeps: int) -> ca.Function:
+def _cse(f: ca.Function) -> ca.Function:
+    """``f`` (an SX Function) with common subexpressions merged: the same operations on the
+    same operands, each computed once, so the values are bit for bit those of ``f``."""
+    args = f.sx_in()
+    return ca.Function(f.name(), args, f.call(args), f.name_in(), f.name_out(), {"cse": True})
+
+
+def specialised_forward(pp: ParametricPlant, zeros: Sequence[int] = ()) -> ca.Function:
+    """pp.forward with the theta entries ``zeros`` compiled as 0 (theta keeps its size; those
+    entries are ignored), common subexpressions merged. For the entries of an inertia, a first
+    moment or a damping coefficient that are zero in every sample (products of inertia, a CG
+    on the axis): CasADi drops the products with a constant 0 and the sums with them, so the
+    other operations are those of pp.forward with a 0 there, in the same order."""
+    args = pp.forward.sx_in()
+    theta = ca.SX(args[-1])
+    for k in zeros:
+        theta[int(k)] = 0.0
+    return ca.Function("sweep_forward", args, pp.forward.call([*args[:-1], theta]),
+                       pp.forward.name_in(), pp.forward.name_out(), {"cse": True})
+
+
+def _plant_step(pp: ParametricPlant, substeps: int, zeros: Sequence[int] = ()) -> ca.Function:
     """modeling.plant.plant_step_function with theta: the same RK4 substeps."""
+    forward = specialised_forward(pp, zeros)
     lay = pp.layout
     q = ca.MX.sym("q_all", lay.n_all)
     qd = ca.MX.sym("q_u_dot", lay.n_w)
@@ -45,7 +70,7 @@ def _plant_step(pp: ParametricPlant, substeps: int) -> ca.Function:
     h = dt / substeps
 
     def f(x_q: ca.MX, x_qd: ca.MX) -> tuple[ca.MX, ca.MX]:
-        acc, q_dot = pp.forward(x_q, x_qd, tau, fd, fr, theta)
+        acc, q_dot = forward(x_q, x_qd, tau, fd, fr, theta)
         return q_dot, acc
 
     x_q, x_qd = q, qd
@@ -67,7 +92,7 @@ def _newton_step(model: UVMSModel) -> ca.Function:
     g = ca.SX.sym("g", model["closure"].size1_out(0))
     moved = ca.SX(q)
     moved[lay.dependent] = q[lay.dependent] - ca.solve(model["G_v"](q), g)
-    return ca.Function("sweep_newton_step", [q, g], [moved])
+    return _cse(ca.Function("sweep_newton_step", [q, g], [moved]))
 
 
 def _projection(model: UVMSModel) -> ca.Function:
@@ -75,7 +100,7 @@ def _projection(model: UVMSModel) -> ca.Function:
     (a short-circuit conditional: the step is not evaluated once the loop is closed, as in
     assemble, which returns at once)."""
     q = ca.MX.sym("q_all", model.layout.n_all)
-    closure, newton = model["closure"], _newton_step(model)
+    closure, newton = _cse(model["closure"]), _newton_step(model)
     g = closure(q)
     before = ca.mmax(ca.fabs(g))
     x = q
@@ -93,6 +118,7 @@ class LoopFunctions:
     n: int  # ticks recorded (duration * rate + 1)
     substeps: int
     theta_size: int
+    zeros: tuple[int, ...]  # theta entries compiled as 0
 
 
 def _trajectory_function(model: UVMSModel, traj: ca.Function, n: int) -> ca.Function:
@@ -117,14 +143,16 @@ def _trajectory_function(model: UVMSModel, traj: ca.Function, n: int) -> ca.Func
                        ["q0", "dt"], ["q_d", "q_u_dot_d"])
 
 
-def build_loop_functions(model: UVMSModel, n: int, substeps: int) -> LoopFunctions:
+def build_loop_functions(model: UVMSModel, n: int, substeps: int,
+                         zeros: Sequence[int] = ()) -> LoopFunctions:
     """The whole run as Functions over n ticks (see the module doc). ``model`` gives the
-    geometry and the controller; its dynamic constants are not used (theta is)."""
+    geometry and the controller; its dynamic constants are not used (theta is), except that
+    the theta entries ``zeros`` are compiled as 0 (a loop for the samples where they are 0)."""
     pp = build_parametric_plant(model.params, model.options)
     lay = model.layout
     ctrl_f = build_controller_functions(model)
-    traj, ctrl = ctrl_f["trajectory_step"], ctrl_f["cooperative_controller"]
-    plant = _plant_step(pp, substeps)
+    traj, ctrl = ctrl_f["trajectory_step"], _cse(ctrl_f["cooperative_controller"])
+    plant = _plant_step(pp, substeps, zeros)
     proj = _projection(model)
 
     MX = ca.MX
@@ -161,13 +189,8 @@ def build_loop_functions(model: UVMSModel, n: int, substeps: int) -> LoopFunctio
                       "kp", "kd", "weights", "mode", "dt"],
                      ["tau", "q", "residual", "projected"])
     return LoopFunctions(trajectory=_trajectory_function(model, traj, n), loop=fn, n=n,
-                         substeps=substeps, theta_size=pp.theta.size)
-
-
-def as_arrays(out: tuple[ca.DM, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(tau (n, n_r), q (n, n_all), residual (n,), projected (n,)) from a loop call."""
-    tau, q, res, after = (np.array(o) for o in out)
-    return tau.T, q.T, res.ravel(), after.ravel()
+                         substeps=substeps, theta_size=pp.theta.size,
+                         zeros=tuple(int(k) for k in zeros))
 
 
 LOOP_NAME = "uvms_sweep_loop"
@@ -193,44 +216,85 @@ class StudyLoop:
     """The loop of one geometry, compiled (``compiled``) or in CasADi's virtual machine.
 
     ``source`` is the C (build it once, e.g. in a study's client, and load it anywhere with
-    ``from_source``)."""
+    ``from_source``). ``zeros``: the theta entries compiled as 0 (``run`` refuses a theta that
+    is not 0 there)."""
 
     def __init__(self, model: UVMSModel, functions: dict[str, ca.Function], n: int,
-                 substeps: int, source: str | None = None) -> None:
+                 substeps: int, source: str | None = None,
+                 zeros: Sequence[int] = ()) -> None:
         self.model = model
         self.n = n
         self.substeps = substeps
         self.source = source
+        self.zeros = np.array(sorted(int(k) for k in zeros), dtype=int)
         self.loop = functions["uvms_sweep_loop"]
         self.dt = 1.0 / model.params.controller.rate_hz
         self.q0 = start_configuration(model)
         q_d, qud_d = functions["uvms_sweep_trajectory"](self.q0, self.dt)
         self.q_d, self.qud_d = np.array(q_d), np.array(qud_d)
+        # The trajectory inputs as the loop reads them (column-major nonzeros), once.
+        self._q_d_flat = np.ascontiguousarray(self.q_d.ravel(order="F"))
+        self._qud_d_flat = np.ascontiguousarray(self.qud_d.ravel(order="F"))
+        self._n_r = self.loop.size1_out(0)
+        # One FunctionBuffer per loop: creating one allocates the loop's work memory (tens of
+        # ms for 15 000 ticks); a lock keeps concurrent callers of one loop apart.
+        self._buffer: tuple[Any, Any] | None = None
+        self._lock = threading.Lock()
 
     @classmethod
     def build(cls, model: UVMSModel, substeps: int | None = None,
               duration: float | None = None, compiled: bool = True,
-              keep: bool = True) -> StudyLoop:
+              keep: bool = True, zeros: Sequence[int] = ()) -> StudyLoop:
         n = ticks(model, duration)
         s = plant_substeps(model, model.params.controller.rate_hz) if substeps is None \
             else substeps
-        lf = build_loop_functions(model, n, s)
+        lf = build_loop_functions(model, n, s, zeros)
         if not compiled:
             return cls(model, {"uvms_sweep_loop": lf.loop,
-                               "uvms_sweep_trajectory": lf.trajectory}, n, s)
+                               "uvms_sweep_trajectory": lf.trajectory}, n, s, zeros=zeros)
         source = c_source([lf.loop, lf.trajectory], LOOP_NAME)
-        return cls(model, load(source, LOOP_NAME, LOOP_FUNCTIONS, keep), n, s, source)
+        return cls(model, load(source, LOOP_NAME, LOOP_FUNCTIONS, keep), n, s, source, zeros)
 
     @classmethod
-    def from_source(cls, model: UVMSModel, source: str, n: int, substeps: int) -> StudyLoop:
-        return cls(model, load(source, LOOP_NAME, LOOP_FUNCTIONS), n, substeps, source)
+    def from_source(cls, model: UVMSModel, source: str, n: int, substeps: int,
+                    zeros: Sequence[int] = ()) -> StudyLoop:
+        return cls(model, load(source, LOOP_NAME, LOOP_FUNCTIONS), n, substeps, source, zeros)
+
+    def accepts(self, theta: np.ndarray) -> bool:
+        """Whether ``theta`` is 0 in every entry this loop has compiled as 0."""
+        return not np.any(np.asarray(theta, float)[self.zeros])
 
     def run(self, theta: np.ndarray, mode: str, f_true: np.ndarray, f_est: np.ndarray,
             friction: np.ndarray, kp: np.ndarray, kd: np.ndarray,
             weights: np.ndarray) -> LoopRun:
+        """One run. The arrays go to the loop as buffers (FunctionBuffer: no conversion to
+        and from DM, which cost about 20 ms of a 30 s run)."""
         if mode not in MODES:
             raise ValueError(f"unknown mode {mode!r} (known: {', '.join(MODES)})")
-        out = self.loop(self.q0, self.q_d, self.qud_d, theta, f_true, f_est, friction, kp, kd,
-                        weights, float(MODES[mode]), self.dt)
-        tau, q, res, after = as_arrays(out)
-        return LoopRun(tau=tau, q=q, q_d=self.q_d.T, residual=res, projected=after)
+        if not self.accepts(theta):
+            raise ValueError("theta is not 0 where this loop has compiled it as 0 (entries "
+                             f"{[int(k) for k in self.zeros if theta[k] != 0][:5]})")
+        args = [self.q0, self._q_d_flat, self._qud_d_flat, theta, f_true, f_est, friction, kp,
+                kd, weights, float(MODES[mode]), self.dt]
+        bufs = [np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F")) for a in args]
+        for i, b in enumerate(bufs):
+            if b.size != self.loop.nnz_in(i):
+                raise ValueError(f"{self.loop.name_in(i)}: {b.size} values, the loop takes "
+                                 f"{self.loop.nnz_in(i)}")
+        n, n_r, n_all = self.n, self._n_r, self.q0.size
+        tau, q, res, after = np.empty(n * n_r), np.empty(n * n_all), np.empty(n), np.empty(n)
+        with self._lock:
+            if self._buffer is None:
+                self._buffer = self.loop.buffer()
+            buf, evaluate = self._buffer
+            for i, b in enumerate(bufs):
+                buf.set_arg(i, memoryview(b))
+            for i, r in enumerate((tau, q, res, after)):
+                buf.set_res(i, memoryview(r))
+            evaluate()
+            ret = buf.ret()
+        if ret != 0:
+            raise RuntimeError(f"the compiled loop returned {ret}")
+        # Column-major (n_r x n) is row-major (n x n_r): the transposes without a copy.
+        return LoopRun(tau=tau.reshape(n, n_r), q=q.reshape(n, n_all), q_d=self.q_d.T,
+                       residual=res, projected=after)

@@ -17,7 +17,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TextIO
 
+import numpy as np
+
 from modeling.model import build_model
+from modeling.parametric import theta_values
 from modeling.params import ParameterError, parse_params
 from modeling.plant import plant_substeps
 
@@ -56,6 +59,7 @@ class StudyRun:
     workers: int
     tasks: int
     duplicates: int  # rows of a job received again (a retried chunk) and not kept
+    task_cpu_seconds: float = 0.0  # CPU time inside the tasks received (workers' processes)
 
 
 def prepare(study: Study) -> StudySpec:
@@ -69,12 +73,16 @@ def prepare(study: Study) -> StudySpec:
                               f"({params.task.duration:g} s)"], study.source)
     n = ticks(model, study.duration)
     substeps = plant_substeps(model, params.controller.rate_hz)
-    lf = build_loop_functions(model, n, substeps)
+    # The nominal file's zero theta entries (products of inertia, CG on an axis, ...) are
+    # compiled as 0: a sample that keeps them 0 (a scaled zero stays 0) runs this loop, one
+    # that does not gets the general loop (sweep_eval.Context.loop).
+    zeros = tuple(int(k) for k in np.flatnonzero(theta_values(params) == 0))
+    lf = build_loop_functions(model, n, substeps, zeros)
     source = c_source([lf.loop, lf.trajectory], LOOP_NAME)
     library(source, LOOP_NAME)  # compiled here once: local workers find it in the cache
     assert LOOP_FUNCTIONS
     key = hashlib.sha256(source.encode() + repr(study).encode()).hexdigest()[:16]
-    return StudySpec(study=study, source=source, n=n, substeps=substeps, key=key)
+    return StudySpec(study=study, source=source, n=n, substeps=substeps, key=key, zeros=zeros)
 
 
 class Progress:
@@ -135,7 +143,9 @@ def run_study(study: Study, workers: int | None = None, scheduler: str | None = 
         by_job: dict[int, list[dict[str, Any]]] = {}
         duplicates = 0
         results = as_completed(futures, with_results=True)
-        for done_tasks, (_, (rows, _secs)) in enumerate(results, start=1):
+        task_cpu = 0.0
+        for done_tasks, (_, (rows, _secs, cpu)) in enumerate(results, start=1):
+            task_cpu += cpu
             received: dict[int, list[dict[str, Any]]] = {}
             for r in rows:
                 received.setdefault(r["job"], []).append(r)
@@ -160,4 +170,5 @@ def run_study(study: Study, workers: int | None = None, scheduler: str | None = 
     rows = [r for jid in sorted(by_job, key=order.__getitem__) for r in by_job[jid]]
     return StudyRun(rows=rows, seconds=time.perf_counter() - t0, setup_seconds=setup,
                     compute_seconds=compute, workers=n_workers, tasks=len(futures),
+                    task_cpu_seconds=task_cpu,
                     duplicates=duplicates)
