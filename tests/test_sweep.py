@@ -333,13 +333,16 @@ def test_a_geometry_sample_is_rebuilt_and_matches_the_python_loop(cache, tmp_pat
     assert abs(np.max(np.abs(nominal.tau_r[:, 8])) - rows[1]["peak_W3"]) > 1e-4
 
 
-def test_a_sample_off_the_files_zeros_gets_the_general_loop(cache):
-    """The study's loop has the file's zero theta entries compiled as 0; a CG moved off the
-    axis makes them non-zero: that sample runs the general loop (compiled for it once), and
-    its peaks are those of the Python loop of a model built from its file (0.5 s)."""
+def test_a_sample_off_the_studys_zeros_gets_the_general_loop(cache):
+    """The study's loop has the theta entries compiled as 0 that are 0 in the file and in every
+    one-at-a-time job: a CG moved along y in the study keeps the x entries' zeros only. A
+    sample that moves one of the remaining zeros (a CG moved along x, here by hand: the
+    study's own x values are 0) runs the general loop (compiled for it once); the peaks of
+    each are those of the Python loop of a model built from its file (0.5 s)."""
     import numpy as np
 
     from modeling.model import build_model
+    from modeling.parametric import theta_values
     from modeling.params import parse_params
     from validation.closed_loop import ClosedLoop, ClosedLoopCase
     from validation.scenarios import actuator_names
@@ -351,21 +354,26 @@ def test_a_sample_off_the_files_zeros_gets_the_general_loop(cache):
     raw = {"scenario": "valve-turn", "samples": 2, "seed": 1, "duration": 0.5,
            "params": str(PARAMS),
            "uncertain": [{"field": "vehicle.center_of_gravity[0]", "distribution": "list",
+                          "values": [0.0]},
+                         {"field": "vehicle.center_of_gravity[1]", "distribution": "list",
                           "values": [0.0, 0.02]}]}
     study = parse_study(raw, "z.toml", ROOT, PARAMS)
     spec = prepare(study)
-    assert spec.zeros
+    nominal_zeros = set(np.flatnonzero(theta_values(context(spec).model.params) == 0))
+    moved_y = theta_values(parse_params(apply(study, {1: 0.02}), "y")) != 0
+    assert set(spec.zeros) == {k for k in nominal_zeros if not moved_y[k]}
+    assert len(spec.zeros) < len(nominal_zeros)
     names = actuator_names(context(spec).model)
     peaks = []
-    for value, general in ((0.0, False), (0.02, True)):
-        rows = evaluate_job(spec, Job(id=0, kind="sample", values={0: value}))
+    for values, general in (({0: 0.0, 1: 0.02}, False), ({0: 0.02, 1: 0.0}, True)):
+        rows = evaluate_job(spec, Job(id=0, kind="sample", values=values))
         peaks.append(np.array([rows[1][f"peak_{a}"] for a in names]))
         assert [r["status"] for r in rows] == ["ok", "ok"]
         assert ((spec.substeps, False) in context(spec).loops) == general
-        model = build_model(parse_params(apply(study, {0: value}), "z"))
+        model = build_model(parse_params(apply(study, values), "z"))
         for r in rows:
             ref = ClosedLoop(model).run(ClosedLoopCase("z", mode=r["case"], duration=0.5))
             want = np.max(np.abs(ref.tau_r), axis=0)
             got = np.array([r[f"peak_{a}"] for a in names])
             assert np.max(np.abs(got - want)) <= 1e-10
-    assert np.max(np.abs(peaks[1] - peaks[0])) > 1e-4  # the moved CG is seen
+    assert np.max(np.abs(peaks[1] - peaks[0])) > 1e-4  # the moved CGs are seen

@@ -21,24 +21,25 @@ import numpy as np
 
 from modeling.model import build_model
 from modeling.parametric import theta_values
-from modeling.params import ParameterError, parse_params
+from modeling.params import ParameterError, UVMSParams, parse_params
 from modeling.plant import plant_substeps
 
 from .sweep_eval import Job, StudySpec, evaluate_chunk
 from .sweep_loop import LOOP_FUNCTIONS, LOOP_NAME, build_loop_functions, ticks
-from .sweep_study import Study, draw
+from .sweep_study import Study, apply, draw
 
 RETRIES = 3  # a chunk is run again this often when its worker dies
 
 
-def make_jobs(study: Study) -> list[Job]:
-    """The nominal run, the low and high of every field (one at a time), then the samples."""
+def make_jobs(study: Study, samples: bool = True) -> list[Job]:
+    """The nominal run, the low and high of every field (one at a time), then the samples
+    (``samples``)."""
     jobs = [Job(id=-1, kind="nominal", values={})]
     lo, hi = study.tornado_quantiles
     for j, u in enumerate(study.uncertain):
         jobs.append(Job(id=-2 - 2 * j, kind="low", values={j: u.quantile(lo)}, varied=j))
         jobs.append(Job(id=-3 - 2 * j, kind="high", values={j: u.quantile(hi)}, varied=j))
-    for i, vals in enumerate(draw(study)):
+    for i, vals in enumerate(draw(study) if samples else []):
         jobs.append(Job(id=i, kind="sample", values=dict(enumerate(vals))))
     return jobs
 
@@ -62,6 +63,22 @@ class StudyRun:
     task_cpu_seconds: float = 0.0  # CPU time inside the tasks received (workers' processes)
 
 
+def study_zeros(study: Study, params: UVMSParams) -> tuple[int, ...]:
+    """The theta entries the study's loop compiles as 0: those that are 0 in the nominal file
+    (products of inertia, a CG on an axis, ...) and stay 0 in every one-at-a-time job, so a
+    study of the CG still gets the other zeros. Only a speed-up: a sample that is not 0 in
+    one of them runs the general loop (sweep_eval.Context.loop)."""
+    zero = theta_values(params) == 0
+    for job in make_jobs(study, samples=False):
+        if job.kind in ("low", "high"):
+            try:
+                theta = theta_values(parse_params(apply(study, job.values), "one-at-a-time"))
+            except ParameterError:  # refused: recorded when the job runs
+                continue
+            zero &= theta == 0
+    return tuple(int(k) for k in np.flatnonzero(zero))
+
+
 def prepare(study: Study) -> StudySpec:
     """Check the nominal file (every model check), compile the loop of its geometry."""
     from codegen.sweep_build import c_source, library
@@ -73,10 +90,7 @@ def prepare(study: Study) -> StudySpec:
                               f"({params.task.duration:g} s)"], study.source)
     n = ticks(model, study.duration)
     substeps = plant_substeps(model, params.controller.rate_hz)
-    # The nominal file's zero theta entries (products of inertia, CG on an axis, ...) are
-    # compiled as 0: a sample that keeps them 0 (a scaled zero stays 0) runs this loop, one
-    # that does not gets the general loop (sweep_eval.Context.loop).
-    zeros = tuple(int(k) for k in np.flatnonzero(theta_values(params) == 0))
+    zeros = study_zeros(study, params)
     lf = build_loop_functions(model, n, substeps, zeros)
     source = c_source([lf.loop, lf.trajectory], LOOP_NAME)
     library(source, LOOP_NAME)  # compiled here once: local workers find it in the cache
