@@ -6,7 +6,8 @@
   one-at-a-time jobs) on the default LocalCluster (one worker per core): wall time, and the
   CPU time inside the tasks per run (robust to other load, unlike the wall time);
 * the same study cut to --ratio-samples samples on 1 and on 2 workers, one after the other in
-  this run: the compute phase (first task to last result) and their ratio.
+  this run, each from an empty loop cache: the compute phase (first task to last result) and
+  their ratio.
 
     .venv/bin/python scripts/bench_sweep.py [--out out/sweep/estimates] [--skip-full]
         [--samples N] [--ratio-samples N] [--case-runs N] [--duration S]
@@ -21,8 +22,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -94,7 +97,18 @@ def main() -> int:
     small = dataclasses.replace(study, samples=args.ratio_samples)
     times = {}
     for n in (1, 2):
-        run = run_study(small, workers=n)
+        # Each run from an empty loop cache: both compile the study's loop (setup, not timed)
+        # and its extra-substep loops (timed); with a shared cache the second run would find
+        # the first one's loops and skip that work.
+        with tempfile.TemporaryDirectory(prefix="uvms-bench-cache-") as fresh:
+            old, os.environ["UVMS_CACHE_DIR"] = os.environ.get("UVMS_CACHE_DIR"), fresh
+            try:
+                run = run_study(small, workers=n)
+            finally:
+                if old is None:
+                    del os.environ["UVMS_CACHE_DIR"]
+                else:
+                    os.environ["UVMS_CACHE_DIR"] = old
         times[n] = run.compute_seconds
         print(f"{small.samples} samples x {len(small.modes)} modes on {n} worker(s): compute "
               f"{run.compute_seconds:.1f} s ({len(run.rows)} runs, {run.tasks} tasks; CPU "
