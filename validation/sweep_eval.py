@@ -63,7 +63,7 @@ class StudySpec:
     n: int
     substeps: int
     key: str  # identifies the spec in a worker's cache
-    zeros: tuple[int, ...] = ()  # theta entries 0 in the nominal file, compiled as 0 in source
+    zeros: tuple[int, ...] = ()  # theta entries compiled as 0 in source (sweep_run.study_zeros)
 
 
 @dataclass
@@ -92,7 +92,7 @@ class Context:
         return self._j_f[key].copy()
 
     def loop(self, substeps: int, theta: np.ndarray) -> StudyLoop:
-        """The loop for ``substeps`` and ``theta``: the study's loop (the nominal file's zero
+        """The loop for ``substeps`` and ``theta``: the study's loop (its zero
         theta entries compiled as 0) when theta is 0 there too, else the general one. Built,
         compiled and its source kept in the cache by the study's key on first use (any
         worker), then loaded from there (no rebuild)."""
@@ -230,7 +230,7 @@ def evaluate(spec: StudySpec, job: Job) -> list[dict[str, Any]]:
         if "rebuild" in changed:
             evaluation = "rebuilt"
             model = build_model(params)  # every geometry check of the model
-            # Compiled for this sample alone (build ~5 s + gcc ~6 s, then 0.35 s per mode)
+            # Compiled for this sample alone (build ~5 s + gcc ~6 s, then 0.2-0.4 s per mode)
             # beats CasADi's virtual machine (~10 s per 30 s run); not kept in the cache.
             loop = StudyLoop.build(model, duration=study.duration, keep=False,
                                    zeros=np.flatnonzero(theta == 0))

@@ -6,7 +6,10 @@ held, and projection onto g = 0 (Newton on G_v with q_u fixed, skipped once max 
 in ``modeling.assembly.assemble``). The plant is ``modeling.parametric``'s: the lumped dynamic
 parameters theta are an input, so one compiled loop serves every sample that keeps the
 geometry. The ticks are a ``mapaccum`` over one MX step that calls the SX Functions, so the
-compiled code holds each Function once (a few seconds of gcc, not minutes).
+compiled code holds each Function once (a few seconds of gcc, not minutes). The SX Functions
+are built with common subexpressions merged, and a study's loop has the theta entries that
+are 0 throughout the study compiled as 0 (``zeros``): both leave every operation that remains
+as it was, so the results are bit for bit those of the plain loop (tests/test_sweep_loop.py).
 
 loop(q0, q_d, q_u_dot_d, theta, f_true, f_est, friction, kp, kd, weights, mode, dt) ->
     (tau (n_r x n), q (n_all x n), residual (1 x n), projected (1 x n))
