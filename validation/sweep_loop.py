@@ -9,7 +9,8 @@ geometry. The ticks are a ``mapaccum`` over one MX step that calls the SX Functi
 compiled code holds each Function once (a few seconds of gcc, not minutes). The SX Functions
 are built with common subexpressions merged, and a study's loop has the theta entries that
 are 0 throughout the study compiled as 0 (``zeros``): both leave every operation that remains
-as it was, so the results are bit for bit those of the plain loop (tests/test_sweep_loop.py).
+as it was (measured: the results equal those of the plain loop bit for bit; tested against the
+Python loop at the tolerances of tests/test_sweep_loop.py).
 
 loop(q0, q_d, q_u_dot_d, theta, f_true, f_est, friction, kp, kd, weights, mode, dt) ->
     (tau (n_r x n), q (n_all x n), residual (1 x n), projected (1 x n))
