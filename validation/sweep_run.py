@@ -17,25 +17,29 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TextIO
 
+import numpy as np
+
 from modeling.model import build_model
-from modeling.params import ParameterError, parse_params
+from modeling.parametric import theta_values
+from modeling.params import ParameterError, UVMSParams, parse_params
 from modeling.plant import plant_substeps
 
 from .sweep_eval import Job, StudySpec, evaluate_chunk
 from .sweep_loop import LOOP_FUNCTIONS, LOOP_NAME, build_loop_functions, ticks
-from .sweep_study import Study, draw
+from .sweep_study import Study, apply, draw
 
 RETRIES = 3  # a chunk is run again this often when its worker dies
 
 
-def make_jobs(study: Study) -> list[Job]:
-    """The nominal run, the low and high of every field (one at a time), then the samples."""
+def make_jobs(study: Study, samples: bool = True) -> list[Job]:
+    """The nominal run, the low and high of every field (one at a time), then the samples
+    (``samples``)."""
     jobs = [Job(id=-1, kind="nominal", values={})]
     lo, hi = study.tornado_quantiles
     for j, u in enumerate(study.uncertain):
         jobs.append(Job(id=-2 - 2 * j, kind="low", values={j: u.quantile(lo)}, varied=j))
         jobs.append(Job(id=-3 - 2 * j, kind="high", values={j: u.quantile(hi)}, varied=j))
-    for i, vals in enumerate(draw(study)):
+    for i, vals in enumerate(draw(study) if samples else []):
         jobs.append(Job(id=i, kind="sample", values=dict(enumerate(vals))))
     return jobs
 
@@ -56,6 +60,23 @@ class StudyRun:
     workers: int
     tasks: int
     duplicates: int  # rows of a job received again (a retried chunk) and not kept
+    task_cpu_seconds: float = 0.0  # CPU time inside the tasks received (workers' processes)
+
+
+def study_zeros(study: Study, params: UVMSParams) -> tuple[int, ...]:
+    """The theta entries the study's loop compiles as 0: those that are 0 in the nominal file
+    (products of inertia, a CG on an axis, ...) and stay 0 in every one-at-a-time job, so a
+    study of the CG still gets the other zeros. Only a speed-up: a sample that is not 0 in
+    one of them runs the general loop (sweep_eval.Context.loop)."""
+    zero = theta_values(params) == 0
+    for job in make_jobs(study, samples=False):
+        if job.kind in ("low", "high"):
+            try:
+                theta = theta_values(parse_params(apply(study, job.values), "one-at-a-time"))
+            except ParameterError:  # refused: recorded when the job runs
+                continue
+            zero &= theta == 0
+    return tuple(int(k) for k in np.flatnonzero(zero))
 
 
 def prepare(study: Study) -> StudySpec:
@@ -69,12 +90,13 @@ def prepare(study: Study) -> StudySpec:
                               f"({params.task.duration:g} s)"], study.source)
     n = ticks(model, study.duration)
     substeps = plant_substeps(model, params.controller.rate_hz)
-    lf = build_loop_functions(model, n, substeps)
+    zeros = study_zeros(study, params)
+    lf = build_loop_functions(model, n, substeps, zeros)
     source = c_source([lf.loop, lf.trajectory], LOOP_NAME)
     library(source, LOOP_NAME)  # compiled here once: local workers find it in the cache
     assert LOOP_FUNCTIONS
     key = hashlib.sha256(source.encode() + repr(study).encode()).hexdigest()[:16]
-    return StudySpec(study=study, source=source, n=n, substeps=substeps, key=key)
+    return StudySpec(study=study, source=source, n=n, substeps=substeps, key=key, zeros=zeros)
 
 
 class Progress:
@@ -135,7 +157,9 @@ def run_study(study: Study, workers: int | None = None, scheduler: str | None = 
         by_job: dict[int, list[dict[str, Any]]] = {}
         duplicates = 0
         results = as_completed(futures, with_results=True)
-        for done_tasks, (_, (rows, _secs)) in enumerate(results, start=1):
+        task_cpu = 0.0
+        for done_tasks, (_, (rows, _secs, cpu)) in enumerate(results, start=1):
+            task_cpu += cpu
             received: dict[int, list[dict[str, Any]]] = {}
             for r in rows:
                 received.setdefault(r["job"], []).append(r)
@@ -160,4 +184,5 @@ def run_study(study: Study, workers: int | None = None, scheduler: str | None = 
     rows = [r for jid in sorted(by_job, key=order.__getitem__) for r in by_job[jid]]
     return StudyRun(rows=rows, seconds=time.perf_counter() - t0, setup_seconds=setup,
                     compute_seconds=compute, workers=n_workers, tasks=len(futures),
+                    task_cpu_seconds=task_cpu,
                     duplicates=duplicates)
