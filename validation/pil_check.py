@@ -53,14 +53,15 @@ TOLERANCES = {
                                     "wrench_planar": 1.4, "wrench_out_of_plane": 6.0},
     # Compensation over the bus (--compensation), cooperative, 30 s, casadi plant.
     # measured (DisturbanceWrench): valve 3.2e-3, joints 0.689 (C1, 0.10 s), planar 2.61 (N,
-    # t = 0), Z K M 6.78 (0.26 s); after the first second 3.26e-3 / 0.221 / 0.782 / 0: the
+    # t = 0), Z K M 6.78 (0.26 s); after the first second (measured before issue 11's joint
+    # change) 3.26e-3 / 0.221 / 0.782 / 0: the
     # Python loop applies the 20 N compensation at t = 0, the thrusters only once their servos
     # have turned (the arms carry it meanwhile, the tilting thrusters push out of the plane).
     "disturbance+measured": {"valve_angle": 6e-3, "joint_torque": 1.2, "wrench_planar": 5.0,
                              "wrench_out_of_plane": 12.0},
     # vehicle-only: the whole compensation is thrust, so the t = 0 difference is the whole
     # -f_d: planar 14.1 (X, t = 0), Z K M 11.3 (0.26 s), joints 0.626, valve 3.1e-3; after the
-    # first second 0.875 / 0 / 0.246 / 3.18e-3.
+    # first second (measured before issue 11's joint change) 0.875 / 0 / 0.246 / 3.18e-3.
     "disturbance+measured/vehicle-only": {"valve_angle": 6e-3, "joint_torque": 1.2,
                                           "wrench_planar": 25.0, "wrench_out_of_plane": 20.0},
     # observer (the firmware's, sliced, at [observer] firmware_bandwidth 5 1/s on the modules'

@@ -64,8 +64,10 @@ def image_rates(model: UVMSModel, run: PilRun) -> np.ndarray:
 
 def hold_index(model: UVMSModel, run: PilRun) -> int:
     """The first period whose estimate the firmware holds (firmware/README.md): the desired
-    valve speed has been at or above 10 friction widths and falls below them again; the
-    run's length when it never does."""
+    valve speed has been at or above 10 friction widths and falls below them again (set in
+    that period, effective from the next); the run's length when it never does. The offline
+    evaluations capture every 7th period from the run's start, the firmware from its ARM (a
+    few periods earlier): a reproduction of its schedule, not bit for bit."""
     r = run.result
     thr = 10.0 * float(nominal_friction(model.params)[2])
     speed = np.abs(np.diff(r.q_v_d)) * model.params.controller.rate_hz
@@ -73,7 +75,7 @@ def hold_index(model: UVMSModel, run: PilRun) -> int:
     if fast.size == 0:
         return r.t.size
     slow = np.flatnonzero(speed[fast[0]:] < thr)
-    return r.t.size if slow.size == 0 else int(fast[0] + slow[0] + 2)
+    return r.t.size if slow.size == 0 else int(fast[0] + slow[0] + 1)
 
 
 def observer_estimate(model: UVMSModel, loop: ClosedLoop, run: PilRun, joints: np.ndarray,

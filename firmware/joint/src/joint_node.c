@@ -124,7 +124,7 @@ size_t joint_node_transmit(joint_node *n, const joint_core *c, fw_can_frame *out
     }
     /* The sensor sits before the seal: the link gets the sensed torque less the seal's, so
      * the module reports its own seal estimate's residue (what the vehicle's disturbance
-     * observer needs: firmware/README.md, "Disturbance compensation"). */
+     * observer needs: firmware/README.md, "Disturbance observer"). */
     n->torque_sum += c->sensed_torque_nm - c->seal_estimate_nm;
     ++n->torque_samples;
     n->saturated_in_period = n->saturated_in_period || c->saturated;

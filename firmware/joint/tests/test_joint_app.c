@@ -85,8 +85,11 @@ static void test_module_follows_commands_and_times_out(void)
     FW_CHECK_NEAR((float)joint_board_host_output_torque(), 2.0f, 0.2f);
     /* The feedback torque is the link's (sensed less the seal estimate), not the sensor's. */
     /* Measured: feedback 2.00, output 1.91, sensed 2.26 N m (the true seal is off the
-     * calibration: params true_seal_scale). */
-    FW_CHECK_NEAR(fb.torque_nm, (float)joint_board_host_output_torque(), 0.1f);
+     * calibration: params true_seal_scale). The feedback is the module's sensed torque less
+     * its seal estimate (a period mean against this step's value: 7.5 mN m apart); with the
+     * loop tracking, that is also close to the command: test_joint_node.c tells the two apart. */
+    FW_CHECK_NEAR(fb.torque_nm, g_app.core.sensed_torque_nm - g_app.core.seal_estimate_nm, 0.02f);
+    FW_CHECK_NEAR(fb.torque_nm, (float)joint_board_host_output_torque(), 0.15f);
     FW_CHECK(fabs(joint_board_host_sensed_torque() - joint_board_host_output_torque()) > 0.3);
     FW_CHECK_EQ_INT(joint_board_host_watchdog_kicks(), 30001);
     FW_CHECK_EQ_INT(g_app.tx_dropped, 0);

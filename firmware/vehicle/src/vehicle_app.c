@@ -585,7 +585,9 @@ static bool control(vehicle_app *app, vehicle_outputs *out, uint16_t *flags)
          * above it (docs/firmware_pil.md, "Observer inputs"). */
         float valve_speed = fabsf(co.q_all_d_next[UVMS_IDX_VALVE] -
                                   app->q_all_d[UVMS_IDX_VALVE]) / app->cfg.dt;
-        if (valve_speed >= app->cfg.observer_hold_speed) {
+        if (!app->obs_running) {
+            /* no observer: nothing to hold */
+        } else if (valve_speed >= app->cfg.observer_hold_speed) {
             app->obs_turning = true;
         } else if (app->obs_turning) {
             app->obs_held = true;
@@ -598,7 +600,7 @@ static bool control(vehicle_app *app, vehicle_outputs *out, uint16_t *flags)
             app->moved = true;
         } else if (app->moved) {
             app->state = VEHICLE_STATE_DONE;
-            app->obs_held = true;
+            app->obs_held = app->obs_running;
         }
     }
     return true;
@@ -729,7 +731,7 @@ void vehicle_app_period(vehicle_app *app, const vehicle_inputs *in, vehicle_outp
      * thrusts' (not the demanded one: while a servo turns, the allocation withholds thrust,
      * and the demanded wrench would read as a disturbance). The joint torques of this period
      * come with the modules' next feedback (observe). */
-    if (app->obs_running) {
+    if (app->obs_running && !app->obs_held) {
         for (i = 0; i < VEHICLE_N_BODY; ++i) {
             app->obs_tau_sum[i] += out->telemetry.thrust_wrench[i];
         }

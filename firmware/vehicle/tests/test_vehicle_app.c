@@ -1177,6 +1177,14 @@ static void test_invalid_config_is_replaced_by_the_default(void)
     FW_CHECK(!vehicle_app_init(&g_app, &c));
     FW_CHECK(g_app.cfg.observer_steps_per_period > 0u);
     vehicle_config_default(&c);
+    c.observer_hold_speed = NAN;
+    FW_CHECK(!vehicle_app_init(&g_app, &c));
+    c.observer_hold_speed = -1.0f;
+    FW_CHECK(!vehicle_app_init(&g_app, &c));
+    FW_CHECK(g_app.cfg.observer_hold_speed > 0.0f);
+    c.observer_hold_speed = 0.0f; /* valid: held in DONE only */
+    FW_CHECK(vehicle_app_init(&g_app, &c));
+    vehicle_config_default(&c);
     c.valve_friction[2] = 0.0f;
     FW_CHECK(!vehicle_app_init(&g_app, &c));
     FW_CHECK(g_app.cfg.valve_friction[2] > 0.0f);

@@ -14,8 +14,8 @@
  * not (they are other nodes' traffic).
  *
  * Out, after each torque-loop step (joint_node_transmit()): JointFeedback every outer period
- * (UVMS_JOINT_TORQUE_LOOPS_PER_OUTER periods; the torque is the mean sensed torque of the
- * period, saturated is set if the duty was at its limit in any of its periods), JointHeartbeat
+ * (UVMS_JOINT_TORQUE_LOOPS_PER_OUTER periods; the torque is the period's mean of the sensed
+ * torque less the seal estimate, i.e. the torque on the link; saturated is set if the duty was at its limit in any of its periods), JointHeartbeat
  * every JOINT_HEARTBEAT_PERIODS (100 ms, the DBC's cycle), hash replies as queried.
  */
 #ifndef JOINT_NODE_H

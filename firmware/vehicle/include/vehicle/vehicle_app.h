@@ -256,7 +256,7 @@ typedef struct vehicle_app {
     bool obs_turning;                       /**< the desired valve speed passed the hold speed */
     bool obs_held;                          /**< the turn is ending or done: estimate held */
     float obs_state[VEHICLE_OBSERVER_STATE]; /**< the kernel's observer_state */
-    float obs_tau_sum[UVMS_N_R];            /**< tau_r commanded since the last capture, summed */
+    float obs_tau_sum[UVMS_N_R];            /**< allocated wrench + reported joint torques since the last capture, summed */
     uint16_t obs_periods;                   /**< periods since the last capture */
     int obs_step;                           /**< next kernel step; -1: no evaluation open */
     float f_d_hat[VEHICLE_N_BODY];
