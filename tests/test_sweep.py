@@ -2,7 +2,7 @@
 invalid samples recorded with their reason, a real Dask scheduler and workers started as
 processes, and a worker killed in the middle of a study. Small studies of 10 s runs, so that
 the whole file stays within a minute or so (the loop is compiled once, into a temporary
-cache)."""
+cache: the sweep_cache fixture of tests/conftest.py)."""
 
 from __future__ import annotations
 
@@ -55,18 +55,6 @@ def study_file(tmp: Path, samples: int, name: str = "t") -> Path:
     p.write_text(STUDY.replace("SAMPLES", str(samples)).replace('name = "t"',
                                                                 f'name = "{name}"'))
     return p
-
-
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    d = tmp_path_factory.mktemp("uvms-cache")
-    old = os.environ.get("UVMS_CACHE_DIR")
-    os.environ["UVMS_CACHE_DIR"] = str(d)
-    yield d
-    if old is None:
-        del os.environ["UVMS_CACHE_DIR"]
-    else:
-        os.environ["UVMS_CACHE_DIR"] = old
 
 
 def problems(raw: dict) -> list[str]:
@@ -175,7 +163,7 @@ def _run(study, workers: int, chunk: int | None):
 
 
 @pytest.fixture(scope="module")
-def local_run(cache, tmp_path_factory):
+def local_run(sweep_cache, tmp_path_factory):
     study = load_study(study_file(tmp_path_factory.mktemp("s"), 8), PARAMS)
     return study, _run(study, 2, None)
 
@@ -225,14 +213,14 @@ def _wait_for(path: Path, timeout: float) -> None:
         time.sleep(0.2)
 
 
-def test_real_scheduler_and_workers_and_a_killed_worker(cache, local_run, tmp_path):
+def test_real_scheduler_and_workers_and_a_killed_worker(sweep_cache, local_run, tmp_path):
     """`dask scheduler` and two `dask worker` processes on localhost; `uvms sweep --scheduler`
     runs a study; one worker is killed (SIGKILL) after the first finished task: every sample
     and mode comes back exactly once and the table equals the local cluster's."""
     from validation.sweep_results import read_table
     from validation.sweep_study import load_study as load
 
-    env = {**os.environ, "UVMS_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT)}
+    env = {**os.environ, "UVMS_CACHE_DIR": str(sweep_cache), "PYTHONPATH": str(ROOT)}
     sched_file = tmp_path / "scheduler.json"
     procs = []
     try:
@@ -296,7 +284,7 @@ def test_real_scheduler_and_workers_and_a_killed_worker(cache, local_run, tmp_pa
                     p.kill()
 
 
-def test_a_geometry_sample_is_rebuilt_and_matches_the_python_loop(cache, tmp_path):
+def test_a_geometry_sample_is_rebuilt_and_matches_the_python_loop(sweep_cache, tmp_path):
     """A mount position (geometry) is not a runtime input: the sample's model is rebuilt with
     every check and its loop compiled for it; its peaks are those of the Python loop of a model
     built from the same file (0.5 s of the turn)."""
@@ -333,7 +321,7 @@ def test_a_geometry_sample_is_rebuilt_and_matches_the_python_loop(cache, tmp_pat
     assert abs(np.max(np.abs(nominal.tau_r[:, 8])) - rows[1]["peak_W3"]) > 1e-4
 
 
-def test_a_sample_off_the_studys_zeros_gets_the_general_loop(cache):
+def test_a_sample_off_the_studys_zeros_gets_the_general_loop(sweep_cache):
     """The study's loop has the theta entries compiled as 0 that are 0 in the file and in every
     one-at-a-time job: a CG moved along y in the study keeps the x entries' zeros only. A
     sample that moves one of the remaining zeros (a CG moved along x, here by hand: the

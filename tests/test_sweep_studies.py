@@ -18,25 +18,12 @@ PARAMS = ROOT / "params" / "default.toml"
 STUDIES = sorted((ROOT / "params" / "studies").glob("*.toml"))
 
 
-@pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    """One cache for the three files: they share the default geometry's loop."""
-    d = tmp_path_factory.mktemp("uvms-cache")
-    old = os.environ.get("UVMS_CACHE_DIR")
-    os.environ["UVMS_CACHE_DIR"] = str(d)
-    yield d
-    if old is None:
-        del os.environ["UVMS_CACHE_DIR"]
-    else:
-        os.environ["UVMS_CACHE_DIR"] = old
-
-
 def test_the_shipped_studies_are_these():
     assert [p.name for p in STUDIES] == ["current.toml", "estimates.toml", "mounts.toml"]
 
 
 @pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)
-def test_shipped_study_runs(path, cache, tmp_path):
+def test_shipped_study_runs(path, sweep_cache, tmp_path):
     from validation.sweep_report import write_sweep_report
     from validation.sweep_results import tables, write_table
     from validation.sweep_run import run_study
