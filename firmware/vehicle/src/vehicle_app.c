@@ -452,8 +452,8 @@ static void observer_reset(vehicle_app *app)
 
 /* Open an evaluation at this period's configuration and joint rates, with the mean tau_r
  * applied since the last capture (the allocated thrusts' wrench and the modules' reported
- * joint torques, at least one period of them) over dt = their number of periods (the momentum balance of
- * docs/observer.md over that interval); false when the kernel refuses the inputs. */
+ * joint torques, at least one period of them) over dt = their number of periods (the momentum
+ * balance of docs/observer.md over that interval); false when the kernel refuses the inputs. */
 static bool observer_capture(vehicle_app *app)
 {
     uvmsf_disturbance_observer_in *oi = &app->obs_in;
@@ -585,12 +585,12 @@ static bool control(vehicle_app *app, vehicle_outputs *out, uint16_t *flags)
          * above it (docs/firmware_pil.md, "Observer inputs"). */
         float valve_speed = fabsf(co.q_all_d_next[UVMS_IDX_VALVE] -
                                   app->q_all_d[UVMS_IDX_VALVE]) / app->cfg.dt;
-        if (!app->obs_running) {
-            /* no observer: nothing to hold */
-        } else if (valve_speed >= app->cfg.observer_hold_speed) {
-            app->obs_turning = true;
-        } else if (app->obs_turning) {
-            app->obs_held = true;
+        if (app->obs_running) {
+            if (valve_speed >= app->cfg.observer_hold_speed) {
+                app->obs_turning = true;
+            } else if (app->obs_turning) {
+                app->obs_held = true;
+            }
         }
         memcpy(app->q_all_d, co.q_all_d_next, sizeof app->q_all_d);
         ++app->task_period;
